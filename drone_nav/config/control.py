@@ -1,0 +1,82 @@
+"""Gains and rates of the cascaded low-level controller (paper Figure 6)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from drone_nav.config import base
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Cascaded velocity -> attitude -> rate controller with the Eq. (10) mixer.
+
+    Gains are normalised by the nominal airframe (rate gains act on angular acceleration, so the
+    moments are J * gain * error), so they carry over to other airframes of similar bandwidth.
+    """
+
+    rate_hz: float = 1000.0
+    """Body-rate PID loop rate, Hz."""
+    attitude_hz: float = 250.0
+    """Attitude P loop rate, Hz."""
+    velocity_hz: float = 50.0
+    """Velocity loop (and altitude hold) rate, Hz."""
+
+    kp_vel_xy: float = 3.2
+    """Horizontal velocity P gain: acceleration setpoint per velocity error, 1/s."""
+    ki_vel_xy: float = 1.5
+    """Horizontal velocity I gain, 1/s^2."""
+    max_acc_xy: float = 6.5
+    """Limit on the horizontal acceleration setpoint, m/s^2."""
+    max_tilt: float = math.radians(35.0)
+    """Maximum tilt (roll and pitch setpoints each), rad."""
+    kp_z: float = 2.5
+    """Altitude P gain: vertical velocity setpoint per altitude error, 1/s."""
+    max_vz: float = 2.0
+    """Limit on the vertical velocity setpoint, m/s."""
+    kp_vz: float = 6.0
+    """Vertical velocity P gain, 1/s."""
+    ki_vz: float = 3.0
+    """Vertical velocity I gain (absorbs mass and thrust-model error), 1/s^2."""
+    max_acc_z: float = 4.0
+    """Limit on the vertical acceleration setpoint, m/s^2."""
+
+    kp_att_rp: float = 9.0
+    """Roll/pitch attitude P gain: rate setpoint per attitude error, 1/s."""
+    kp_att_yaw: float = 4.0
+    """Yaw attitude P gain, 1/s."""
+    max_rate_rp: float = math.radians(220.0)
+    """Limit on roll/pitch rate setpoints, rad/s."""
+    max_rate_yaw: float = math.radians(120.0)
+    """Limit on the yaw rate setpoint, rad/s."""
+
+    kp_rate: tuple[float, float, float] = (28.0, 28.0, 12.0)
+    """Rate P gains (roll, pitch, yaw): angular acceleration per rate error, 1/s."""
+    ki_rate: tuple[float, float, float] = (20.0, 20.0, 5.0)
+    """Rate I gains, 1/s^2."""
+    kd_rate: tuple[float, float, float] = (0.4, 0.4, 0.0)
+    """Rate D gains (on the measured rate), dimensionless."""
+    max_rate_integral: float = 0.5
+    """Clamp on each rate integrator, rad/s * s."""
+
+    default_altitude: float = 1.0
+    """Altitude setpoint until one is commanded, m."""
+
+    def __post_init__(self) -> None:
+        base.positive(self, "rate_hz", "attitude_hz", "velocity_hz")
+        base.non_negative(self, "kp_vel_xy", "ki_vel_xy", "kp_z", "kp_vz", "ki_vz", "kp_att_rp", "kp_att_yaw")
+        base.positive(self, "max_acc_xy", "max_vz", "max_acc_z", "max_rate_rp", "max_rate_yaw")
+        base.non_negative(self, "kp_rate", "ki_rate", "kd_rate", "max_rate_integral")
+        base.finite(self, "default_altitude")
+        base.in_range(self, "max_tilt", 1e-3, math.radians(80.0))
+        for f in ("kp_rate", "ki_rate", "kd_rate"):
+            if len(getattr(self, f)) != 3:
+                raise base.ConfigError(self, f, "needs 3 values (roll, pitch, yaw)")
+        base.divides(self, "attitude_hz", self.attitude_hz, self.rate_hz, "rate_hz")
+        base.divides(self, "velocity_hz", self.velocity_hz, self.attitude_hz, "attitude_hz")
+
+    def check_physics_rate(self, physics_hz: float) -> None:
+        """Raise :class:`ConfigError` unless ``physics_hz`` is a multiple of every loop rate."""
+        for f in ("rate_hz", "attitude_hz", "velocity_hz"):
+            base.divides(self, f, getattr(self, f), physics_hz, "the physics rate 1/SimConfig.timestep")
