@@ -49,27 +49,29 @@
       <geom class="drone_visual" type="capsule" fromto="-0.18069 0.18069 0.01 0.18069 -0.18069 0.01" size="0.012"/>
       <geom class="drone_visual" type="box" pos="0.2 0 0" size="0.03 0.02 0.02" rgba="0.9 0.2 0.2 1"/>
       <site name="imu" pos="0 0 0" size="0.01"/>
+      <!-- Rotor disks are collision geoms of the frame body itself (one body for the broad phase:
+           about 1.5x faster than disks on the rotor bodies, same contacts). -->
+      <geom name="rotor1_disk" type="cylinder" pos="0.18069 0.18069 0.023" size="0.1 0.005" rgba="0.8 0.8 0.85 0.6"/>
+      <geom name="rotor2_disk" type="cylinder" pos="0.18069 -0.18069 0.023" size="0.1 0.005" rgba="0.8 0.8 0.85 0.6"/>
+      <geom name="rotor3_disk" type="cylinder" pos="-0.18069 -0.18069 0.023" size="0.1 0.005" rgba="0.3 0.3 0.35 0.6"/>
+      <geom name="rotor4_disk" type="cylinder" pos="-0.18069 0.18069 0.023" size="0.1 0.005" rgba="0.3 0.3 0.35 0.6"/>
       <!-- Rotors: hubs at (+-arm/sqrt2, +-arm/sqrt2, 0.023), arm = wheel base / 2 = 0.2555 m.
            1 front-left and 3 rear-right spin clockwise (yaw reaction +z): gear yaw = +km;
            2 front-right and 4 rear-left counter-clockwise: gear yaw = -km. -->
       <body name="rotor1" pos="0.18069 0.18069 0.023">
         <inertial pos="0 0 0" mass="0.005" diaginertia="1.25417e-05 1.25417e-05 2.5e-05"/>
-        <geom name="rotor1_disk" type="cylinder" size="0.1 0.005" rgba="0.8 0.8 0.85 0.6"/>
         <site name="rotor1_site" size="0.01"/>
       </body>
       <body name="rotor2" pos="0.18069 -0.18069 0.023">
         <inertial pos="0 0 0" mass="0.005" diaginertia="1.25417e-05 1.25417e-05 2.5e-05"/>
-        <geom name="rotor2_disk" type="cylinder" size="0.1 0.005" rgba="0.8 0.8 0.85 0.6"/>
         <site name="rotor2_site" size="0.01"/>
       </body>
       <body name="rotor3" pos="-0.18069 -0.18069 0.023">
         <inertial pos="0 0 0" mass="0.005" diaginertia="1.25417e-05 1.25417e-05 2.5e-05"/>
-        <geom name="rotor3_disk" type="cylinder" size="0.1 0.005" rgba="0.3 0.3 0.35 0.6"/>
         <site name="rotor3_site" size="0.01"/>
       </body>
       <body name="rotor4" pos="-0.18069 0.18069 0.023">
         <inertial pos="0 0 0" mass="0.005" diaginertia="1.25417e-05 1.25417e-05 2.5e-05"/>
-        <geom name="rotor4_disk" type="cylinder" size="0.1 0.005" rgba="0.3 0.3 0.35 0.6"/>
         <site name="rotor4_site" size="0.01"/>
       </body>
     </body>

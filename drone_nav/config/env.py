@@ -1,0 +1,81 @@
+"""The paper's navigation task: action scaling, observations, reward weights (Eq. 15-16), episode limits."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from drone_nav.config import base
+
+OBS_MODES = ("paper", "ranger")
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Weights of the named reward terms of Eq. (15); reward = sum(weight * term)."""
+
+    progress: float = 1.0
+    """Weight of Delta Dis_t = Dis_{t-1} - Dis_t (m): reward per metre of approach."""
+    energy: float = 0.002
+    """Weight (penalty, subtracted) of E_cost_t = |U_t^2 - U_{t-1}^2|, per (m/s)^2."""
+    over_speed: float = 0.2
+    """Weight (penalty) of |Over_speed| = max(0, U_t - Max_speed), per m/s (Eq. 16)."""
+    collide: float = 10.0
+    """Symbol term on collision or leaving the arena (penalty)."""
+    arrive: float = 10.0
+    """Symbol term on arrival (bonus)."""
+    soft: float = 0.1
+    """Weight of soft constraints: -1 per step inside a keep-out zone, +1 inside a point of interest."""
+
+    def __post_init__(self) -> None:
+        base.non_negative(self, "progress", "energy", "over_speed", "collide", "arrive", "soft")
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Task settings shared by the gymnasium and TorchRL environments."""
+
+    max_command_speed: float = 10.0
+    """Action scale: an action of norm 1 per axis commands this horizontal speed per axis, m/s."""
+    speed_limit: float = 8.0
+    """Max_speed of Eq. (16): commanded speeds above it are penalised, m/s."""
+    max_episode_steps: int = 400
+    """Control steps per episode before truncation (Table 2: 400 = 8 s at 50 Hz)."""
+    obs_mode: str = "paper"
+    """'paper': (goal - pos)_xy m, vel_xy m/s (4-D); 'ranger': plus n_rays normalised ranges."""
+    n_rays: int = 16
+    """Horizontal range rays (ranger mode), evenly spaced from +x counter-clockwise."""
+    ray_range: float = 5.0
+    """Range-ray maximum distance, m (a miss reads as 1.0 after normalisation)."""
+    start_noise: float = 0.1
+    """Uniform start perturbation per axis in xy, +-m (seeded)."""
+    altitude: float | None = None
+    """Flight altitude setpoint, m (None: the world's start height)."""
+    min_altitude: float = 0.15
+    """Below this height the episode ends as a crash, m."""
+    max_altitude: float = 6.0
+    """Above this height the episode ends as out of bounds, m."""
+    keep_out: tuple[tuple[float, float, float], ...] = ()
+    """Soft keep-out zones (x, y, radius), m."""
+    points_of_interest: tuple[tuple[float, float, float], ...] = ()
+    """Soft points of interest (x, y, radius), m."""
+    sensors: bool = False
+    """Compute the MJCF sensors at every physics step (the policy and controller never read them; ~7%)."""
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    """Reward weights."""
+
+    def __post_init__(self) -> None:
+        base.positive(self, "max_command_speed", "speed_limit", "ray_range", "max_altitude")
+        base.non_negative(self, "start_noise", "min_altitude")
+        base.positive_int(self, "max_episode_steps", "n_rays")
+        base.one_of(self, "obs_mode", OBS_MODES)
+        if self.altitude is not None:
+            base.positive(self, "altitude")
+        for f in ("keep_out", "points_of_interest"):
+            for zone in getattr(self, f):
+                if len(zone) != 3 or zone[2] <= 0:
+                    raise base.ConfigError(self, f, f"zones are (x, y, radius>0), got {zone!r}")
+
+    @property
+    def obs_dim(self) -> int:
+        """Observation size."""
+        return 4 + (self.n_rays if self.obs_mode == "ranger" else 0)

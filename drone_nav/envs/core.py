@@ -1,0 +1,221 @@
+"""The task over N simulations: the engine under both the gymnasium and the TorchRL environments.
+
+``NavCore`` owns a :class:`~drone_nav.sim.BatchSimulation`, one world per environment (from a
+:class:`WorldSource`), per-environment random generators, and the episode bookkeeping; observations,
+rewards and termination come from :mod:`drone_nav.task`. Environment i draws its start perturbations
+(and its worlds, for a generating source) from ``SeedSequence(seed).spawn(N)[i]``, so a given seed
+gives the same episodes whatever N and whichever wrapper.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol
+
+import mujoco
+import numpy as np
+
+from drone_nav import names, task
+from drone_nav.config import DroneConfig
+from drone_nav.config.env import EnvConfig
+from drone_nav.config.world import WorldConfig
+from drone_nav.sim import BatchSimulation
+from drone_nav.world.build import build_model, cylinder_geometry
+from drone_nav.world.generate import generate
+from drone_nav.world.layout import World
+
+
+class ActionError(ValueError):
+    """An action is NaN, infinite or of the wrong shape."""
+
+
+class WorldSource(Protocol):
+    """Where an environment's worlds come from."""
+
+    dynamic: bool
+    """Whether a reset may change the world (then per-environment geometry is used)."""
+    max_cylinders: int
+    """Upper bound on the cylinders of any world it gives."""
+
+    def sample(self, rng: np.random.Generator) -> World:
+        """A world for the next episode."""
+        ...
+
+
+@dataclass(frozen=True)
+class FixedWorld:
+    """The same world for every episode."""
+
+    world: World
+    dynamic: bool = False
+
+    @property
+    def max_cylinders(self) -> int:
+        """Cylinders of the world."""
+        return self.world.n_cylinders
+
+    def sample(self, rng: np.random.Generator) -> World:  # noqa: ARG002
+        """The fixed world."""
+        return self.world
+
+
+@dataclass(frozen=True)
+class GeneratedWorlds:
+    """A freshly generated world (from ``cfg`` and the environment's generator) every episode."""
+
+    cfg: WorldConfig
+    dynamic: bool = True
+
+    @property
+    def max_cylinders(self) -> int:
+        """The configured count."""
+        return self.cfg.count
+
+    def sample(self, rng: np.random.Generator) -> World:
+        """A new world."""
+        return generate(self.cfg, rng)
+
+
+@dataclass(frozen=True)
+class WorldList:
+    """A world drawn uniformly from a list every episode."""
+
+    worlds: tuple[World, ...]
+    dynamic: bool = True
+
+    @property
+    def max_cylinders(self) -> int:
+        """The largest cylinder count of the list."""
+        return max(w.n_cylinders for w in self.worlds)
+
+    def sample(self, rng: np.random.Generator) -> World:
+        """One of the worlds."""
+        return self.worlds[int(rng.integers(len(self.worlds)))]
+
+
+def as_source(worlds: World | WorldSource | Sequence[World]) -> WorldSource:
+    """Wrap a world, a list of worlds or a source into a :class:`WorldSource`."""
+    if isinstance(worlds, World):
+        return FixedWorld(worlds)
+    if isinstance(worlds, (list, tuple)):
+        return WorldList(tuple(worlds))
+    return worlds  # type: ignore[return-value]
+
+
+class NavCore:
+    """N environments of the paper's task stepped together (all arrays have leading dimension N)."""
+
+    def __init__(self, worlds: World | WorldSource | Sequence[World], nsim: int = 1, *,
+                 env_cfg: EnvConfig | None = None, drone_cfg: DroneConfig | None = None,
+                 nthread: int = 0, seed: int = 0) -> None:
+        self.env_cfg = EnvConfig() if env_cfg is None else env_cfg
+        self.drone_cfg = DroneConfig() if drone_cfg is None else drone_cfg
+        self.source = as_source(worlds)
+        self.nsim = nsim
+        self.seed(seed)
+        first = self.source.sample(np.random.default_rng(seed))
+        self.wm = build_model(first, self.drone_cfg, n_slots=max(self.source.max_cylinders, first.n_cylinders))
+        if not self.env_cfg.sensors:
+            self.wm.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
+        self.sim = BatchSimulation(self.wm.model, nsim, nthread, self.drone_cfg)
+        self.worlds: list[World] = [first] * nsim
+        if self.source.dynamic:
+            self._geom_pos = self.sim.expand("geom_pos")
+            self._geom_size = self.sim.expand("geom_size")
+            self._site_pos = self.sim.expand("site_pos")
+        self.goal = np.tile(first.goal, (nsim, 1))
+        self.goal_radius = np.full(nsim, first.goal_radius)
+        self.bounds = np.tile(first.bounds, (nsim, 1))
+        self.steps = np.zeros(nsim, dtype=np.int64)
+        self.dist_prev = np.zeros(nsim)
+        self.u_prev = np.zeros(nsim)
+        self.episode_return = np.zeros(nsim)
+        self._rays = task.ray_directions(self.env_cfg.n_rays)
+        self._ray_groups = np.zeros(mujoco.mjNGROUP, dtype=np.uint8)
+        self._ray_groups[names.OBSTACLE_GROUP] = 1
+
+    def seed(self, seed: int) -> None:
+        """Re-seed every environment's generator: env i uses ``SeedSequence(seed).spawn(N)[i]``."""
+        self.rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(self.nsim)]
+
+    @property
+    def obs_dim(self) -> int:
+        """Observation size."""
+        return self.env_cfg.obs_dim
+
+    def _set_world(self, i: int, world: World) -> None:
+        self.worlds[i] = world
+        self.goal[i] = world.goal
+        self.goal_radius[i] = world.goal_radius
+        self.bounds[i] = world.bounds
+        if self.source.dynamic:
+            pos, size = cylinder_geometry(world, self.wm.n_slots)
+            self._geom_pos[i, self.wm.cylinder_geoms] = pos
+            self._geom_size[i, self.wm.cylinder_geoms] = size
+            self._site_pos[i, self.wm.goal_site] = world.goal
+            self._site_pos[i, self.wm.start_site, :2] = world.start[:2]
+
+    def reset(self, ids: np.ndarray | None = None) -> np.ndarray:
+        """Start new episodes in environments ``ids`` (default all); returns all observations (N, obs_dim)."""
+        idx = np.arange(self.nsim) if ids is None else np.asarray(ids, dtype=np.int64).reshape(-1)
+        if idx.size == 0:
+            return self.observe()
+        cfg = self.env_cfg
+        starts = np.empty((idx.size, 3))
+        for j, i in enumerate(idx):
+            rng = self.rngs[i]
+            if self.source.dynamic:
+                self._set_world(int(i), self.source.sample(rng))
+            w = self.worlds[i]
+            noise = rng.uniform(-cfg.start_noise, cfg.start_noise, 2) if cfg.start_noise > 0 else np.zeros(2)
+            starts[j] = w.start + np.array([noise[0], noise[1], 0.0])
+            if cfg.altitude is not None:
+                starts[j, 2] = cfg.altitude
+        if self.source.dynamic:
+            self.sim.set_const(idx)
+        self.sim.reset(idx, pos=starts)
+        self.steps[idx] = 0
+        self.u_prev[idx] = 0.0
+        self.episode_return[idx] = 0.0
+        self.dist_prev[idx] = np.linalg.norm(self.goal[idx, :2] - starts[:, :2], axis=1)
+        return self.observe()
+
+    def ranges(self) -> np.ndarray:
+        """Normalised horizontal ranges from each drone, (N, n_rays) in [0, 1]."""
+        pnt = np.repeat(self.sim.pos[:, None, :], self._rays.shape[0], axis=1)
+        dist, _ = self.sim.batch.ray(pnt, self._rays, geomgroup=self._ray_groups, flg_static=True)
+        return task.normalise_ranges(dist, self.env_cfg.ray_range)
+
+    def observe(self) -> np.ndarray:
+        """Observations (N, obs_dim) float32 (see :func:`drone_nav.task.observation`)."""
+        ranges = self.ranges() if self.env_cfg.obs_mode == "ranger" else None
+        return task.observation(self.env_cfg, self.sim.pos, self.sim.vel, self.goal, ranges)
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray], np.ndarray]:
+        """Apply actions (N, 2) in [-1, 1] (clipped) for one control period.
+
+        Returns observations (N, obs_dim), rewards (N,), weighted reward terms {name: (N,)} and the
+        outcome codes (N,) (:data:`drone_nav.task.OUTCOMES`). Raises :class:`ActionError` on NaN/inf.
+        """
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (self.nsim, 2):
+            raise ActionError(f"actions must have shape ({self.nsim}, 2), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            bad = np.argwhere(~np.all(np.isfinite(a), axis=1)).ravel().tolist()
+            raise ActionError(f"actions must be finite; environments {bad} got {a[bad].tolist()}")
+        cmd = np.clip(a, -1.0, 1.0) * self.env_cfg.max_command_speed
+        self.sim.set_setpoints(cmd)
+        self.sim.step_control(1)
+        self.steps += 1
+        pos = self.sim.pos
+        code = task.outcome(self.env_cfg, pos, self.goal, self.goal_radius, self.bounds, self.sim.contact, self.steps)
+        dist = np.linalg.norm(self.goal[:, :2] - pos[:, :2], axis=1)
+        u = np.linalg.norm(cmd, axis=1)
+        raw = task.reward_terms(self.env_cfg, self.dist_prev, dist, u, self.u_prev, pos[:, :2], code)
+        terms = task.weighted(self.env_cfg, raw)
+        reward = sum(terms.values())
+        self.dist_prev = dist
+        self.u_prev = u
+        self.episode_return += reward
+        return self.observe(), reward, terms, code

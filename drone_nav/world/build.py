@@ -1,0 +1,109 @@
+"""World -> MuJoCo model: the airframe spec plus the arena's geoms, compiled with parameters written.
+
+Cylinders go into a fixed number of *slots* (geoms ``obstacle_0 ... obstacle_{n-1}``). A slot that
+the world does not use is parked out of reach below the floor. Because the model's structure then
+depends only on the slot count, one compiled model serves every world with at most that many
+cylinders: :func:`cylinder_geometry` gives the slot poses and sizes for a world, which a single
+simulation writes into ``model.geom_pos/geom_size`` and a batch into per-simulation fields
+(``Batch.expand``). After moving static geoms MuJoCo must re-run ``mj_setConst`` (bounding volumes),
+or collisions with the moved geoms go undetected.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from drone_nav import names
+from drone_nav.airframe import airframe_spec, write_params
+from drone_nav.config import DroneConfig
+from drone_nav.world.layout import World
+
+PARK_DEPTH = 100.0
+"""Unused cylinder slots sit this far below the floor, m."""
+GOAL_BOX = 0.3
+"""Half size of the yellow goal box (visual only), m."""
+MESH_RGBA = (0.55, 0.5, 0.45, 1.0)
+CYLINDER_RGBA = (0.35, 0.55, 0.35, 1.0)
+
+
+@dataclass(frozen=True)
+class WorldModel:
+    """A compiled model with the ids needed to re-target it at another world."""
+
+    model: mujoco.MjModel
+    """The compiled model (drone + arena), parameters written."""
+    cylinder_geoms: np.ndarray
+    """Geom ids of the cylinder slots, (n_slots,) int."""
+    goal_site: int
+    """Site id of the goal box."""
+    start_site: int
+    """Site id of the start marker."""
+
+    @property
+    def n_slots(self) -> int:
+        """Number of cylinder slots."""
+        return int(self.cylinder_geoms.size)
+
+
+def cylinder_geometry(world: World, n_slots: int) -> tuple[np.ndarray, np.ndarray]:
+    """Slot poses and sizes for ``world``: ``pos`` (n_slots, 3) m and ``size`` (n_slots, 3) m (MuJoCo
+    cylinder size = radius, half height). Raises ValueError if the world has more cylinders."""
+    k = world.n_cylinders
+    if k > n_slots:
+        raise ValueError(f"world {world.name!r} has {k} cylinders but the model has only {n_slots} slots")
+    pos = np.zeros((n_slots, 3))
+    size = np.zeros((n_slots, 3))
+    c = world.cylinders
+    pos[:k, 0], pos[:k, 1], pos[:k, 2] = c[:, 0], c[:, 1], 0.5 * c[:, 3]
+    size[:k, 0], size[:k, 1] = c[:, 2], 0.5 * c[:, 3]
+    # Parked slots: a small cylinder far below the floor (never touched, never seen by a ray).
+    pos[k:] = [0.0, 0.0, -PARK_DEPTH]
+    size[k:] = [0.05, 0.05, 0.0]
+    return pos, size
+
+
+def build_world_spec(world: World, cfg: DroneConfig | None = None, n_slots: int | None = None) -> mujoco.MjSpec:
+    """The airframe spec with the arena of ``world`` added (cylinder slots, meshes, goal, cameras)."""
+    cfg = DroneConfig() if cfg is None else cfg
+    n = world.n_cylinders if n_slots is None else n_slots
+    spec = airframe_spec(cfg)
+    wb = spec.worldbody
+    floor = spec.geom(names.FLOOR)
+    b = world.bounds
+    floor.size = [0.5 * (b[2] - b[0]) + 2.0, 0.5 * (b[3] - b[1]) + 2.0, 0.05]
+    floor.pos = [0.5 * (b[0] + b[2]), 0.5 * (b[1] + b[3]), 0.0]
+    pos, size = cylinder_geometry(world, n)
+    for i in range(n):
+        wb.add_geom(name=f"{names.OBSTACLE_PREFIX}{i}", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                    pos=pos[i].tolist(), size=size[i].tolist(), rgba=list(CYLINDER_RGBA),
+                    group=names.OBSTACLE_GROUP, contype=1, conaffinity=1)
+    for j, mesh in enumerate(world.meshes):
+        mname = f"{names.MESH_PREFIX}{j}"
+        spec.add_mesh(name=mname, uservert=mesh.vertices.ravel().tolist(), userface=mesh.faces.ravel().tolist())
+        wb.add_geom(name=mname, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mname, rgba=list(MESH_RGBA),
+                    group=names.OBSTACLE_GROUP, contype=1, conaffinity=1)
+    wb.add_site(name=names.GOAL_SITE, type=mujoco.mjtGeom.mjGEOM_BOX, pos=world.goal.tolist(),
+                size=[GOAL_BOX] * 3, rgba=[1.0, 0.85, 0.0, 0.8])
+    wb.add_site(name=names.START_SITE, type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                pos=[world.start[0], world.start[1], 0.005], size=[0.3, 0.005, 0.0], rgba=[0.2, 0.4, 1.0, 0.8])
+    cx, cy = 0.5 * (b[0] + b[2]), 0.5 * (b[1] + b[3])
+    extent = max(b[2] - b[0], b[3] - b[1])
+    wb.add_camera(name=names.TOP_CAMERA, pos=[cx, cy, 1.1 * extent], fovy=60.0)
+    spec.body(names.BODY).add_camera(name=names.CHASE_CAMERA, mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM,
+                                     pos=[-3.0, -3.0, 2.5], xyaxes=[0.7071, -0.7071, 0, 0.35, 0.35, 0.87])
+    return spec
+
+
+def build_model(world: World, cfg: DroneConfig | None = None, n_slots: int | None = None) -> WorldModel:
+    """Compile ``world`` with the drone (``n_slots`` cylinder slots, default the world's count)."""
+    cfg = DroneConfig() if cfg is None else cfg
+    spec = build_world_spec(world, cfg, n_slots)
+    model = spec.compile()
+    write_params(model, cfg)
+    n = world.n_cylinders if n_slots is None else n_slots
+    geoms = np.array([model.geom(f"{names.OBSTACLE_PREFIX}{i}").id for i in range(n)], dtype=np.int64)
+    return WorldModel(model=model, cylinder_geoms=geoms, goal_site=model.site(names.GOAL_SITE).id,
+                      start_site=model.site(names.START_SITE).id)
