@@ -1,0 +1,194 @@
+"""World generation, layout and solvability: counts, clearances, determinism, shortest paths."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from drone_nav.config.base import ConfigError
+from drone_nav.config.world import WorldConfig
+from drone_nav.world import (
+    STYLES,
+    World,
+    WorldError,
+    default_world,
+    generate,
+    is_solvable,
+    path_length_lower_bound,
+    shortest_path,
+    solvable,
+)
+
+
+def _reachable_independent(world: World, drone_radius: float, res: float = 0.05) -> bool:
+    """Independent check: flood-fill a finer grid built from World.clearance (walls included)."""
+    b = world.bounds
+    xs = np.arange(b[0] + res / 2, b[2], res)
+    ys = np.arange(b[1] + res / 2, b[3], res)
+    gx, gy = np.meshgrid(xs, ys)
+    free = world.clearance(np.stack([gx.ravel(), gy.ravel()], 1), walls=True).reshape(gx.shape)
+    labels, _ = ndimage.label(free >= drone_radius, structure=np.ones((3, 3)))
+
+    def label_at(p: np.ndarray) -> int:
+        return int(labels[int((p[1] - b[1]) // res), int((p[0] - b[0]) // res)])
+
+    return label_at(world.start) != 0 and label_at(world.start) == label_at(world.goal)
+
+
+def _empty(goal: tuple[float, float, float] = (10.0, 3.0, 1.0)) -> World:
+    return World(name="empty", bounds=np.array([-2.0, -2.0, 14.0, 14.0]), start=np.array([0.0, 0.0, 1.0]),
+                 goal=np.array(goal), goal_radius=0.5)
+
+
+@pytest.mark.parametrize("style", STYLES)
+def test_each_style_generates_clear_solvable_deterministic(style: str) -> None:
+    cfg = WorldConfig(style=style)
+    a = generate(cfg, np.random.default_rng(1))
+    b = generate(cfg, np.random.default_rng(1))
+    c = generate(cfg, np.random.default_rng(2))
+    assert a == b
+    assert a != c
+    assert a.cylinders.shape[1] == 4 and not a.cylinders.flags.writeable
+    assert np.all(a.cylinders[:, 2] == cfg.radius) and np.all(a.cylinders[:, 3] == cfg.height)
+    # Counts: exact for these styles; gaps and lattice drop cylinders outside the region/clearance.
+    if style in ("random", "corridor", "cluster", "two_clusters"):
+        assert a.n_cylinders == cfg.count
+    else:
+        assert 0.6 * cfg.count <= a.n_cylinders <= cfg.count + 6
+    # Region and clearances.
+    x0, y0, x1, y1 = cfg.obstacle_region
+    assert np.all((a.cylinders[:, 0] >= x0) & (a.cylinders[:, 0] <= x1))
+    assert np.all((a.cylinders[:, 1] >= y0) & (a.cylinders[:, 1] <= y1))
+    assert a.clearance(np.array(cfg.start[:2])).item() >= cfg.start_clearance - 1e-9
+    assert a.clearance(np.array(cfg.goal[:2])).item() >= cfg.goal_clearance - 1e-9
+    # No overlapping cylinders.
+    d = np.linalg.norm(a.cylinders[:, None, :2] - a.cylinders[None, :, :2], axis=-1)
+    np.fill_diagonal(d, np.inf)
+    assert d.min() >= 2 * cfg.radius
+    assert _reachable_independent(a, cfg.drone_radius)
+
+
+def test_random_style_keeps_min_spacing() -> None:
+    cfg = WorldConfig(style="random", count=60)
+    w = generate(cfg, np.random.default_rng(3))
+    d = np.linalg.norm(w.cylinders[:, None, :2] - w.cylinders[None, :, :2], axis=-1)
+    np.fill_diagonal(d, np.inf)
+    assert d.min() >= 2 * cfg.radius + cfg.min_spacing - 1e-9
+
+
+def test_generated_structures_block_the_straight_line() -> None:
+    # cluster and gaps are laid across the start-goal line: the path must be longer than straight.
+    for style in ("cluster", "gaps"):
+        w = generate(WorldConfig(style=style), np.random.default_rng(0))
+        length = path_length_lower_bound(w)
+        assert length is not None and length > 1.02 * np.hypot(10, 10)
+
+
+def test_impossible_config_raises_with_message() -> None:
+    with pytest.raises(WorldError, match=r"style 'random': could not place 5000 cylinders of radius 0.25"):
+        generate(WorldConfig(style="random", count=5000), np.random.default_rng(0))
+    with pytest.raises(WorldError, match=r"style 'cluster': .* after 3 attempts"):
+        generate(WorldConfig(style="cluster", count=3000, max_attempts=3), np.random.default_rng(0))
+
+
+def test_unsolvable_sample_is_reported() -> None:
+    # A drone wider than every gap in a dense random world: nothing is solvable.
+    cfg = WorldConfig(style="random", count=150, min_spacing=0.3, drone_radius=0.5, max_attempts=2)
+    with pytest.raises(WorldError, match="no collision-free path"):
+        generate(cfg, np.random.default_rng(0))
+
+
+def test_default_world_is_fixed() -> None:
+    w = default_world()
+    assert w.name == "default" and w.n_cylinders == 34
+    again = generate(WorldConfig(), np.random.default_rng(0))
+    np.testing.assert_array_equal(w.cylinders, again.cylinders)
+
+
+def test_config_validation_names_field() -> None:
+    with pytest.raises(ConfigError, match=r"WorldConfig\.style"):
+        WorldConfig(style="maze")
+    with pytest.raises(ConfigError, match=r"WorldConfig\.bounds"):
+        WorldConfig(bounds=(5.0, 0.0, 1.0, 10.0))
+    with pytest.raises(ConfigError, match=r"WorldConfig\.goal"):
+        WorldConfig(goal=(20.0, 10.0, 1.0))
+    with pytest.raises(ConfigError, match=r"WorldConfig\.obstacle_region"):
+        WorldConfig(obstacle_region=(0.0, 0.0, 20.0, 14.0))
+    with pytest.raises(ConfigError, match=r"WorldConfig\.radius"):
+        WorldConfig(radius=-1.0)
+
+
+def test_world_validation() -> None:
+    w = _empty()
+    with pytest.raises(WorldError, match="covers the start"):
+        w.with_cylinders(np.array([[0.1, 0.0, 0.25, 3.0]]))
+    with pytest.raises(WorldError, match="not finite"):
+        w.with_cylinders(np.array([[np.nan, 1.0, 0.25, 3.0]]))
+    with pytest.raises(WorldError, match="radius > 0"):
+        w.with_cylinders(np.array([[5.0, 5.0, 0.0, 3.0]]))
+    with pytest.raises(WorldError, match=r"\(K, 4\)"):
+        w.with_cylinders(np.zeros((3, 3)))
+    with pytest.raises(WorldError, match="outside bounds"):
+        w.replace(goal=np.array([30.0, 0.0, 1.0]))
+
+
+def test_clearance_matches_geometry() -> None:
+    w = _empty().with_cylinders(np.array([[5.0, 5.0, 0.5, 3.0], [8.0, 5.0, 0.25, 3.0]]))
+    pts = np.array([[5.0, 7.0], [5.0, 5.0], [8.0, 6.0]])
+    np.testing.assert_allclose(w.clearance(pts), [1.5, -0.5, 0.75])
+    assert w.clearance(np.array([-1.5, 5.0]), walls=True).item() == pytest.approx(0.5)
+    assert np.isinf(_empty().clearance(np.zeros((1, 2)))).all()
+
+
+def test_shortest_path_empty_world_is_straight() -> None:
+    w = _empty()
+    straight = np.hypot(10.0, 3.0)
+    path, grid_length = shortest_path(w, 0.36, 0.1)
+    np.testing.assert_array_equal(path[0], w.start[:2])
+    np.testing.assert_array_equal(path[-1], w.goal[:2])
+    assert straight <= grid_length <= 1.09 * straight  # octile metric
+    assert path_length_lower_bound(w, 0.36, 0.1) == pytest.approx(straight, rel=0.02)
+
+
+def test_shortest_path_goes_through_the_gap() -> None:
+    ys = np.arange(-2.0, 14.01, 0.5)
+    ys = ys[np.abs(ys - 7.0) > 0.6]  # cylinders touch, except a free gap y = 6.25 .. 7.75
+    wall = np.column_stack([np.full(len(ys), 5.0), ys, np.full(len(ys), 0.25), np.full(len(ys), 3.0)])
+    w = _empty(goal=(10.0, 0.0, 1.0)).with_cylinders(wall)
+    path, _ = shortest_path(w, 0.36, 0.1)
+    crossing = path[np.argmin(np.abs(path[:, 0] - 5.0)), 1]
+    assert 6.25 + 0.36 - 0.1 <= crossing <= 7.75 - 0.36 + 0.1
+    # Exact optimum: tangent from start to the inflated circle of the gap's lower cylinder (centre
+    # (5, 6), radius 0.25 + 0.36), the arc over its top, tangent down to the goal.
+    c, r = np.array([5.0, 6.0]), 0.61
+    s, g = np.array([0.0, 0.0]), np.array([10.0, 0.0])
+    ds, dg = np.linalg.norm(s - c), np.linalg.norm(g - c)
+    wrap = 2 * np.pi - np.arccos(np.dot(s - c, g - c) / (ds * dg)) - np.arccos(r / ds) - np.arccos(r / dg)
+    best = np.sqrt(ds**2 - r**2) + np.sqrt(dg**2 - r**2) + r * wrap
+    length = path_length_lower_bound(w, 0.36, 0.1)
+    assert best - 1e-6 <= length <= 1.015 * best
+    assert is_solvable(w, 0.36, 0.1)
+    assert not is_solvable(w, 0.8, 0.1)  # too wide for the gap
+
+
+def test_astar_fallback_matches_dijkstra() -> None:
+    w = generate(WorldConfig(style="cluster"), np.random.default_rng(5))
+    grid = solvable.occupancy_grid(w, 0.36, 0.1)
+    free = ~grid.blocked
+    nx = free.shape[1]
+    (sy, sx), (gy, gx) = grid.cell_of(w.start[:2]), grid.cell_of(w.goal[:2])
+    a = solvable._search_astar(free, sy * nx + sx, gy * nx + gx, 0.1)
+    b = solvable._search_scipy(free, sy * nx + sx, gy * nx + gx, 0.1)
+
+    def length(cells: list[int]) -> float:
+        iy, ix = np.divmod(np.asarray(cells), nx)
+        return float(np.linalg.norm(np.diff(grid.centres(iy, ix), axis=0), axis=1).sum())
+
+    assert length(a) == pytest.approx(length(b))
+
+
+def test_blocked_start_is_unsolvable() -> None:
+    w = _empty().with_cylinders(np.array([[0.5, 0.0, 0.3, 3.0]]))
+    assert shortest_path(w, 0.36, 0.1) is None
+    assert path_length_lower_bound(w, 0.36, 0.1) is None
