@@ -219,7 +219,8 @@ class BatchSimulation:
             self.userdata[sel, L.S_Z_SP] = z
         self.userdata[sel, L.S_SP_VALID] = 1.0
 
-    def reset(self, ids: np.ndarray | None = None, pos: np.ndarray | None = None, yaw: np.ndarray | None = None) -> None:
+    def reset(self, ids: np.ndarray | None = None, pos: np.ndarray | None = None,
+              yaw: np.ndarray | None = None) -> None:
         """Reset simulations ``ids`` (default all) to rest at ``pos`` (n, 3) m with heading ``yaw`` (n,) rad."""
         idx = np.arange(self.nsim) if ids is None else np.asarray(ids, dtype=np.int64)
         if idx.size == 0:

@@ -55,7 +55,7 @@ class FixedWorld:
         """Cylinders of the world."""
         return self.world.n_cylinders
 
-    def sample(self, rng: np.random.Generator) -> World:  # noqa: ARG002
+    def sample(self, rng: np.random.Generator) -> World:
         """The fixed world."""
         return self.world
 
