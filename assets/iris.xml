@@ -13,7 +13,7 @@
   <custom>
     <!-- Filled by drone_nav.airframe from the config; must be the model's first two numerics. -->
     <numeric name="drone_nav_rotor" size="29"/>
-    <numeric name="drone_nav_control" size="38"/>
+    <numeric name="drone_nav_control" size="39"/>
   </custom>
 
   <visual>
@@ -45,32 +45,32 @@
            this is its smallest valid correction (see assets/README.md). -->
       <inertial pos="0 0 0" mass="1.5" diaginertia="0.0404399 0.0515765 0.0920164"/>
       <geom name="drone_frame" type="box" size="0.235 0.235 0.055"/>
-      <geom class="drone_visual" type="capsule" fromto="-0.18069 -0.18069 0.01 0.18069 0.18069 0.01" size="0.012"/>
-      <geom class="drone_visual" type="capsule" fromto="-0.18069 0.18069 0.01 0.18069 -0.18069 0.01" size="0.012"/>
+      <geom class="drone_visual" type="capsule" fromto="-0.180666 -0.180666 0.01 0.180666 0.180666 0.01" size="0.012"/>
+      <geom class="drone_visual" type="capsule" fromto="-0.180666 0.180666 0.01 0.180666 -0.180666 0.01" size="0.012"/>
       <geom class="drone_visual" type="box" pos="0.2 0 0" size="0.03 0.02 0.02" rgba="0.9 0.2 0.2 1"/>
       <site name="imu" pos="0 0 0" size="0.01"/>
       <!-- Rotor disks are collision geoms of the frame body itself (one body for the broad phase:
            about 1.5x faster than disks on the rotor bodies, same contacts). -->
-      <geom name="rotor1_disk" type="cylinder" pos="0.18069 0.18069 0.023" size="0.1 0.005" rgba="0.8 0.8 0.85 0.6"/>
-      <geom name="rotor2_disk" type="cylinder" pos="0.18069 -0.18069 0.023" size="0.1 0.005" rgba="0.8 0.8 0.85 0.6"/>
-      <geom name="rotor3_disk" type="cylinder" pos="-0.18069 -0.18069 0.023" size="0.1 0.005" rgba="0.3 0.3 0.35 0.6"/>
-      <geom name="rotor4_disk" type="cylinder" pos="-0.18069 0.18069 0.023" size="0.1 0.005" rgba="0.3 0.3 0.35 0.6"/>
+      <geom name="rotor1_disk" type="cylinder" pos="0.180666 0.180666 0.023" size="0.1 0.005" rgba="0.8 0.8 0.85 0.6"/>
+      <geom name="rotor2_disk" type="cylinder" pos="0.180666 -0.180666 0.023" size="0.1 0.005" rgba="0.8 0.8 0.85 0.6"/>
+      <geom name="rotor3_disk" type="cylinder" pos="-0.180666 -0.180666 0.023" size="0.1 0.005" rgba="0.3 0.3 0.35 0.6"/>
+      <geom name="rotor4_disk" type="cylinder" pos="-0.180666 0.180666 0.023" size="0.1 0.005" rgba="0.3 0.3 0.35 0.6"/>
       <!-- Rotors: hubs at (+-arm/sqrt2, +-arm/sqrt2, 0.023), arm = wheel base / 2 = 0.2555 m.
            1 front-left and 3 rear-right spin clockwise (yaw reaction +z): gear yaw = +km;
            2 front-right and 4 rear-left counter-clockwise: gear yaw = -km. -->
-      <body name="rotor1" pos="0.18069 0.18069 0.023">
+      <body name="rotor1" pos="0.180666 0.180666 0.023">
         <inertial pos="0 0 0" mass="0.005" diaginertia="1.25417e-05 1.25417e-05 2.5e-05"/>
         <site name="rotor1_site" size="0.01"/>
       </body>
-      <body name="rotor2" pos="0.18069 -0.18069 0.023">
+      <body name="rotor2" pos="0.180666 -0.180666 0.023">
         <inertial pos="0 0 0" mass="0.005" diaginertia="1.25417e-05 1.25417e-05 2.5e-05"/>
         <site name="rotor2_site" size="0.01"/>
       </body>
-      <body name="rotor3" pos="-0.18069 -0.18069 0.023">
+      <body name="rotor3" pos="-0.180666 -0.180666 0.023">
         <inertial pos="0 0 0" mass="0.005" diaginertia="1.25417e-05 1.25417e-05 2.5e-05"/>
         <site name="rotor3_site" size="0.01"/>
       </body>
-      <body name="rotor4" pos="-0.18069 0.18069 0.023">
+      <body name="rotor4" pos="-0.180666 0.180666 0.023">
         <inertial pos="0 0 0" mass="0.005" diaginertia="1.25417e-05 1.25417e-05 2.5e-05"/>
         <site name="rotor4_site" size="0.01"/>
       </body>

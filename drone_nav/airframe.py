@@ -16,7 +16,6 @@ from drone_nav.config import DroneConfig
 from drone_nav.control import layout as L
 from drone_nav.control.cascade import MIX_Y
 
-
 ROTOR_HALF_THICKNESS = 0.005
 """Half thickness of the rotor disks (collision and inertia), m."""
 
@@ -115,6 +114,7 @@ def write_params(model: mujoco.MjModel, cfg: DroneConfig | None = None) -> None:
     cp[L.C_KD_RATE:L.C_KD_RATE + 3] = cc.kd_rate
     cp[L.C_MAX_RATE_I] = cc.max_rate_integral
     cp[L.C_DEFAULT_ALT] = cc.default_altitude
+    cp[L.C_MAX_VXY] = cc.max_vel_xy
     a0, a1 = int(model.numeric_adr[0]), int(model.numeric_adr[1])
     model.numeric_data[a0:a0 + L.ROTOR_SIZE] = rp
     model.numeric_data[a1:a1 + L.CTRL_SIZE] = cp

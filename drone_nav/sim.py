@@ -139,7 +139,12 @@ class Simulation:
         s[L.S_Z_SP] = p[2] if z_sp is None else z_sp
         s[L.S_YAW_SP] = yaw
         s[L.S_SP_VALID] = 1.0
+        # Derived quantities for the reset state; mj_forward runs the controller's t = 0 tick, so keep
+        # the controller state as it was: the first mj_step then acts on any setpoint written until
+        # then, exactly as BatchSimulation.reset (which does not forward).
+        saved = s.copy()
         mujoco.mj_forward(self.model, self.data)
+        s[:] = saved
 
     def step(self, nstep: int = 1) -> None:
         """Advance ``nstep`` physics steps (the controller runs inside each)."""

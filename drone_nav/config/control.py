@@ -23,6 +23,8 @@ class ControllerConfig:
     velocity_hz: float = 50.0
     """Velocity loop (and altitude hold) rate, Hz."""
 
+    max_vel_xy: float = 15.0
+    """Limit on the horizontal velocity setpoint's norm, m/s."""
     kp_vel_xy: float = 3.2
     """Horizontal velocity P gain: acceleration setpoint per velocity error, 1/s."""
     ki_vel_xy: float = 1.5
@@ -44,16 +46,16 @@ class ControllerConfig:
 
     kp_att_rp: float = 9.0
     """Roll/pitch attitude P gain: rate setpoint per attitude error, 1/s."""
-    kp_att_yaw: float = 4.0
+    kp_att_yaw: float = 2.5
     """Yaw attitude P gain, 1/s."""
     max_rate_rp: float = math.radians(220.0)
     """Limit on roll/pitch rate setpoints, rad/s."""
-    max_rate_yaw: float = math.radians(120.0)
+    max_rate_yaw: float = math.radians(60.0)
     """Limit on the yaw rate setpoint, rad/s."""
 
     kp_rate: tuple[float, float, float] = (28.0, 28.0, 12.0)
     """Rate P gains (roll, pitch, yaw): angular acceleration per rate error, 1/s."""
-    ki_rate: tuple[float, float, float] = (20.0, 20.0, 5.0)
+    ki_rate: tuple[float, float, float] = (20.0, 20.0, 2.0)
     """Rate I gains, 1/s^2."""
     kd_rate: tuple[float, float, float] = (0.4, 0.4, 0.0)
     """Rate D gains (on the measured rate), dimensionless."""
@@ -66,7 +68,7 @@ class ControllerConfig:
     def __post_init__(self) -> None:
         base.positive(self, "rate_hz", "attitude_hz", "velocity_hz")
         base.non_negative(self, "kp_vel_xy", "ki_vel_xy", "kp_z", "kp_vz", "ki_vz", "kp_att_rp", "kp_att_yaw")
-        base.positive(self, "max_acc_xy", "max_vz", "max_acc_z", "max_rate_rp", "max_rate_yaw")
+        base.positive(self, "max_vel_xy", "max_acc_xy", "max_vz", "max_acc_z", "max_rate_rp", "max_rate_yaw")
         base.non_negative(self, "kp_rate", "ki_rate", "kd_rate", "max_rate_integral")
         base.finite(self, "default_altitude")
         base.in_range(self, "max_tilt", 1e-3, math.radians(80.0))

@@ -60,7 +60,7 @@ def _next_time(t: float, period: float) -> float:
 
 
 @register_jitable
-def init(cp, s, t: float, z: float, yaw: float) -> None:  # noqa: ANN001 - arrays (numba-compatible)
+def init(cp, s, t: float, z: float, yaw: float) -> None:
     """Initialise the controller memory in ``s`` at time ``t`` (s): hover, hold altitude and heading.
 
     If no setpoint was written (``s[S_SP_VALID] == 0``) the controller holds zero velocity at the
@@ -87,16 +87,22 @@ def init(cp, s, t: float, z: float, yaw: float) -> None:  # noqa: ANN001 - array
 
 
 @register_jitable
-def velocity_loop(cp, s, z: float, yaw: float, vx: float, vy: float, vz: float) -> None:  # noqa: ANN001
+def velocity_loop(cp, s, z: float, vx: float, vy: float, vz: float) -> None:
     """50 Hz: velocity error -> acceleration setpoint -> roll/pitch setpoints and vertical force.
 
-    Inputs are world-frame position z (m), heading (rad) and velocity (m/s).
+    Inputs are world-frame height z (m) and velocity (m/s).
     """
     dt = cp[L.C_P_VEL]
     g = cp[L.C_G]
     # Horizontal PI with a limit on the acceleration norm (integrate only while unsaturated).
-    ex = s[L.S_VX_SP] - vx
-    ey = s[L.S_VY_SP] - vy
+    vx_sp = s[L.S_VX_SP]
+    vy_sp = s[L.S_VY_SP]
+    vn = math.sqrt(vx_sp * vx_sp + vy_sp * vy_sp)
+    if vn > cp[L.C_MAX_VXY]:
+        vx_sp *= cp[L.C_MAX_VXY] / vn
+        vy_sp *= cp[L.C_MAX_VXY] / vn
+    ex = vx_sp - vx
+    ey = vy_sp - vy
     kp = cp[L.C_KP_VXY]
     ki = cp[L.C_KI_VXY]
     ax = kp * ex + ki * s[L.S_I_VX]
@@ -116,9 +122,10 @@ def velocity_loop(cp, s, z: float, yaw: float, vx: float, vy: float, vz: float) 
     az = _clip(az_raw, -cp[L.C_MAX_AZ], cp[L.C_MAX_AZ])
     if az == az_raw:
         s[L.S_I_VZ] += ez * dt
-    # Compensator/distributor: R_sp = arctan(A_sp / g), in the heading frame, with the tilt limit.
-    c = math.cos(yaw)
-    sn = math.sin(yaw)
+    # Compensator/distributor: R_sp = arctan(A_sp / g), with the tilt limit, in the frame of the
+    # commanded heading (the attitude setpoint is built with it).
+    c = math.cos(s[L.S_YAW_SP])
+    sn = math.sin(s[L.S_YAW_SP])
     a_fwd = c * ax + sn * ay
     a_left = -sn * ax + c * ay
     gz = g + az
@@ -130,35 +137,68 @@ def velocity_loop(cp, s, z: float, yaw: float, vx: float, vy: float, vz: float) 
 
 
 @register_jitable
+def qmul(aw: float, ax: float, ay: float, az: float,
+         bw: float, bx: float, by: float, bz: float) -> tuple[float, float, float, float]:
+    """Hamilton product a * b of quaternions (w, x, y, z)."""
+    return (aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw)
+
+
+@register_jitable
 def attitude_loop(cp, s, qw: float, qx: float, qy: float, qz: float) -> None:  # noqa: ANN001
-    """250 Hz: attitude error (quaternion) -> body-rate setpoints (rad/s), P control."""
+    """250 Hz: attitude error -> body-rate setpoints (rad/s), P control with tilt priority.
+
+    The setpoint q_d (roll_sp, pitch_sp, yaw_sp; ZYX) is split as in PX4: first the shortest rotation
+    that brings the thrust axis onto the desired one (full gain), then the remaining rotation about
+    the thrust axis (heading), scaled by kp_att_yaw / kp_att_rp, so a large heading change never
+    steals tilt authority (or altitude).
+    """
     hr = 0.5 * s[L.S_ROLL_SP]
     hp = 0.5 * s[L.S_PITCH_SP]
     hy = 0.5 * s[L.S_YAW_SP]
     cr, sr = math.cos(hr), math.sin(hr)
     cpi, spi = math.cos(hp), math.sin(hp)
     cy, sy = math.cos(hy), math.sin(hy)
-    # Setpoint quaternion, ZYX (yaw, pitch, roll).
+    # Full setpoint quaternion, ZYX (yaw, pitch, roll).
     dw = cy * cpi * cr + sy * spi * sr
     dx = cy * cpi * sr - sy * spi * cr
     dy = cy * spi * cr + sy * cpi * sr
     dz = sy * cpi * cr - cy * spi * sr
-    # Error e = conj(q) * q_sp, expressed in the body frame.
-    ew = qw * dw + qx * dx + qy * dy + qz * dz
-    ex = qw * dx - qx * dw - qy * dz + qz * dy
-    ey = qw * dy + qx * dz - qy * dw - qz * dx
-    ez = qw * dz - qx * dy + qy * dx - qz * dw
+    # Thrust axes (body z in world) now and desired.
+    zx, zy, zz = 2.0 * (qx * qz + qw * qy), 2.0 * (qy * qz - qw * qx), 1.0 - 2.0 * (qx * qx + qy * qy)
+    tx, ty, tz = 2.0 * (dx * dz + dw * dy), 2.0 * (dy * dz - dw * dx), 1.0 - 2.0 * (dx * dx + dy * dy)
+    # Shortest rotation (world frame) from the current to the desired thrust axis.
+    dot = zx * tx + zy * ty + zz * tz
+    cx, cyy, cz = zy * tz - zz * ty, zz * tx - zx * tz, zx * ty - zy * tx
+    rw = 1.0 + dot
+    if rw < 1e-9:  # opposite axes: any perpendicular axis (body x)
+        rw, cx, cyy, cz = 0.0, 1.0 - 2.0 * (qy * qy + qz * qz), 2.0 * (qx * qy + qw * qz), 2.0 * (qx * qz - qw * qy)
+    n = math.sqrt(rw * rw + cx * cx + cyy * cyy + cz * cz)
+    rw, cx, cyy, cz = rw / n, cx / n, cyy / n, cz / n
+    # Reduced setpoint (tilt only) and the remaining heading rotation about body z.
+    aw, ax, ay, az = qmul(rw, cx, cyy, cz, qw, qx, qy, qz)
+    mw, mx, my, mz = qmul(aw, -ax, -ay, -az, dw, dx, dy, dz)
+    if mw < 0.0:
+        mw, mz = -mw, -mz
+    yaw_w = _clip(cp[L.C_KP_ATT_Y] / max(cp[L.C_KP_ATT_RP], 1e-9), 0.0, 1.0)
+    half = yaw_w * math.atan2(mz, mw)
+    fw, fx, fy, fz = qmul(aw, ax, ay, az, math.cos(half), 0.0, 0.0, math.sin(half))
+    # Error e = conj(q) * q_d', body frame.
+    ew, ex, ey, ez = qmul(qw, -qx, -qy, -qz, fw, fx, fy, fz)
     if ew < 0.0:
         ex, ey, ez = -ex, -ey, -ez
+    k = 2.0 * cp[L.C_KP_ATT_RP]
     rrp = cp[L.C_MAX_RATE_RP]
     ry = cp[L.C_MAX_RATE_Y]
-    s[L.S_P_SP] = _clip(2.0 * cp[L.C_KP_ATT_RP] * ex, -rrp, rrp)
-    s[L.S_Q_SP] = _clip(2.0 * cp[L.C_KP_ATT_RP] * ey, -rrp, rrp)
-    s[L.S_R_SP] = _clip(2.0 * cp[L.C_KP_ATT_Y] * ez, -ry, ry)
+    s[L.S_P_SP] = _clip(k * ex, -rrp, rrp)
+    s[L.S_Q_SP] = _clip(k * ey, -rrp, rrp)
+    s[L.S_R_SP] = _clip(k * ez, -ry, ry)
 
 
 @register_jitable
-def rate_loop(cp, s, qx: float, qy: float, p: float, q: float, r: float) -> None:  # noqa: ANN001
+def rate_loop(cp, s, qx: float, qy: float, p: float, q: float, r: float) -> None:
     """1 kHz: body-rate PID -> moments -> Eq. (10) mixer -> rotor-speed setpoints (rad/s).
 
     ``p, q, r``: measured body rates (rad/s); ``qx, qy``: attitude quaternion parts (tilt compensation).
@@ -235,7 +275,7 @@ def rate_loop(cp, s, qx: float, qy: float, p: float, q: float, r: float) -> None
 
 
 @register_jitable
-def update(cp, s, t: float, pos, quat, vel, omega) -> None:  # noqa: ANN001
+def update(cp, s, t: float, pos, quat, vel, omega) -> None:
     """Run every loop that is due at simulation time ``t`` (s).
 
     ``pos`` (3,) m and ``vel`` (3,) m/s world frame; ``quat`` (4,) (w, x, y, z) body-to-world;
@@ -245,7 +285,7 @@ def update(cp, s, t: float, pos, quat, vel, omega) -> None:  # noqa: ANN001
     if s[L.S_INIT] == 0.0:
         init(cp, s, t, pos[2], yaw_of(qw, qx, qy, qz))
     if t + _EPS_T >= s[L.S_T_VEL]:
-        velocity_loop(cp, s, pos[2], yaw_of(qw, qx, qy, qz), vel[0], vel[1], vel[2])
+        velocity_loop(cp, s, pos[2], vel[0], vel[1], vel[2])
         s[L.S_T_VEL] = _next_time(t, cp[L.C_P_VEL])
     if t + _EPS_T >= s[L.S_T_ATT]:
         attitude_loop(cp, s, qw, qx, qy, qz)

@@ -34,7 +34,7 @@ _PRIMITIVES = {
 }
 
 
-def _size_align(t: Any) -> tuple[int, int]:  # noqa: ANN401 - introspect AST node
+def _size_align(t: Any) -> tuple[int, int]:
     if isinstance(t, ast_nodes.PointerType):
         return 8, 8
     if isinstance(t, ast_nodes.ArrayType):
@@ -54,7 +54,7 @@ def _size_align(t: Any) -> tuple[int, int]:  # noqa: ANN401 - introspect AST nod
     raise TypeError(f"drone_nav.control.native: unknown C type {t!r} in mujoco.introspect")
 
 
-def _layout(fields: Any) -> tuple[dict[str, int], int, int]:  # noqa: ANN401
+def _layout(fields: Any) -> tuple[dict[str, int], int, int]:
     offset, align, offsets = 0, 1, {}
     for f in fields:
         size, a = _size_align(f.type)
@@ -85,7 +85,7 @@ def _check_offsets() -> None:
     d.time = 0.125
     mujoco.mj_forward(m, d)
 
-    def ptr(obj: Any, off: int) -> int:  # noqa: ANN401
+    def ptr(obj: Any, off: int) -> int:
         return ctypes.c_uint64.from_address(obj._address + off).value
 
     checks = {
@@ -117,11 +117,11 @@ def _byte_ptr(builder: ir.IRBuilder, base: ir.Value, off: ir.Value) -> ir.Value:
 
 
 @intrinsic
-def _deref_f64p(typingctx, base, off):  # noqa: ANN001, ANN202, ARG001
+def _deref_f64p(typingctx, base, off):
     """*(double**)(base + off): a pointer field of a struct."""
     sig = types.CPointer(types.float64)(types.voidptr, types.intp)
 
-    def codegen(context, builder, signature, args):  # noqa: ANN001, ANN202, ARG001
+    def codegen(context, builder, signature, args):
         p = _byte_ptr(builder, args[0], args[1])
         return builder.load(builder.bitcast(p, ir.DoubleType().as_pointer().as_pointer()))
 
@@ -129,11 +129,11 @@ def _deref_f64p(typingctx, base, off):  # noqa: ANN001, ANN202, ARG001
 
 
 @intrinsic
-def _deref_i32p(typingctx, base, off):  # noqa: ANN001, ANN202, ARG001
+def _deref_i32p(typingctx, base, off):
     """*(int**)(base + off)."""
     sig = types.CPointer(types.int32)(types.voidptr, types.intp)
 
-    def codegen(context, builder, signature, args):  # noqa: ANN001, ANN202, ARG001
+    def codegen(context, builder, signature, args):
         p = _byte_ptr(builder, args[0], args[1])
         return builder.load(builder.bitcast(p, ir.IntType(32).as_pointer().as_pointer()))
 
@@ -141,40 +141,71 @@ def _deref_i32p(typingctx, base, off):  # noqa: ANN001, ANN202, ARG001
 
 
 @intrinsic
-def _field_f64(typingctx, base, off):  # noqa: ANN001, ANN202, ARG001
+def _field_f64(typingctx, base, off):
     """(double*)(base + off): a double stored in a struct."""
     sig = types.CPointer(types.float64)(types.voidptr, types.intp)
 
-    def codegen(context, builder, signature, args):  # noqa: ANN001, ANN202, ARG001
+    def codegen(context, builder, signature, args):
         return builder.bitcast(_byte_ptr(builder, args[0], args[1]), ir.DoubleType().as_pointer())
 
     return sig, codegen
 
 
 @intrinsic
-def _field_i64(typingctx, base, off):  # noqa: ANN001, ANN202, ARG001
+def _field_i64(typingctx, base, off):
     """(int64*)(base + off)."""
     sig = types.CPointer(types.int64)(types.voidptr, types.intp)
 
-    def codegen(context, builder, signature, args):  # noqa: ANN001, ANN202, ARG001
+    def codegen(context, builder, signature, args):
         return builder.bitcast(_byte_ptr(builder, args[0], args[1]), ir.IntType(64).as_pointer())
 
     return sig, codegen
 
 
 @intrinsic
-def _field_i32(typingctx, base, off):  # noqa: ANN001, ANN202, ARG001
+def _field_i32(typingctx, base, off):
     """(int*)(base + off)."""
     sig = types.CPointer(types.int32)(types.voidptr, types.intp)
 
-    def codegen(context, builder, signature, args):  # noqa: ANN001, ANN202, ARG001
+    def codegen(context, builder, signature, args):
         return builder.bitcast(_byte_ptr(builder, args[0], args[1]), ir.IntType(32).as_pointer())
 
     return sig, codegen
 
 
-@numba.cfunc(types.void(types.voidptr, types.voidptr), nopython=True, cache=True)
-def _dispatch(m, d):  # noqa: ANN001, ANN202
+def _cache_dir() -> str:
+    """Numba cache directory keyed by a hash of every source the callback compiles in.
+
+    Numba's own cache only watches the file of the decorated function, not the controller modules it
+    inlines, so an edit to ``cascade.py`` would otherwise run stale machine code.
+    """
+    import hashlib  # noqa: PLC0415
+    import os  # noqa: PLC0415
+    from pathlib import Path  # noqa: PLC0415
+
+    here = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for name in ("native.py", "step.py", "cascade.py", "rotor.py", "layout.py"):
+        h.update((here / name).read_bytes())
+    h.update(f"{mujoco.__version__} {numba.__version__}".encode())
+    root = Path(os.environ.get("DRONE_NAV_CACHE", Path.home() / ".cache" / "drone_nav"))
+    return str(root / "numba" / h.hexdigest()[:16])
+
+
+def _compile(fn: Any) -> Any:  # noqa: ANN401
+    """``numba.cfunc`` of the dispatcher, cached on disk under :func:`_cache_dir` when writable."""
+    sig = types.void(types.voidptr, types.voidptr)
+    previous = numba.config.CACHE_DIR
+    try:
+        numba.config.CACHE_DIR = _cache_dir()
+        return numba.cfunc(sig, nopython=True, cache=True)(fn)
+    except OSError:  # unwritable cache location: compile in memory
+        return numba.cfunc(sig, nopython=True)(fn)
+    finally:
+        numba.config.CACHE_DIR = previous
+
+
+def _dispatch_py(m, d):
     nnum = numba.carray(_field_i64(m, M_NNUMERIC), 1)[0]
     if nnum < 2:
         return
@@ -202,6 +233,7 @@ def _dispatch(m, d):  # noqa: ANN001, ANN202
                  ncon, ctrl[ca:ca + 4], xfrc[6 * body:6 * body + 6])
 
 
+_dispatch = _compile(_dispatch_py)
 DISPATCHER_ADDRESS: int = _dispatch.address
 """Address of the compiled ``void(const mjModel*, mjData*)`` callback."""
 

@@ -15,7 +15,7 @@ from drone_nav.control import layout as L
 
 
 @register_jitable
-def advance(rp, s, t: float) -> None:  # noqa: ANN001 - arrays (numba-compatible)
+def advance(rp, s, t: float) -> None:
     """Integrate the motor lag exactly from ``s[S_T_MOTOR]`` to ``t`` (s) under the held setpoints.
 
     omega <- omega_sp + (omega - omega_sp) exp(-dt / tau), tau = tau_up when speeding up, else tau_down.
@@ -32,7 +32,7 @@ def advance(rp, s, t: float) -> None:  # noqa: ANN001 - arrays (numba-compatible
 
 
 @register_jitable
-def forces(rp, s, quat, vel, omega, thrust, wrench) -> None:  # noqa: ANN001
+def forces(rp, s, quat, vel, omega, thrust, wrench) -> None:
     """Rotor thrusts (N, one per actuator) and the rotor drag wrench on the body.
 
     ``quat`` (4,) body-to-world, ``vel`` (3,) m/s world, ``omega`` (3,) rad/s body. Writes

@@ -9,7 +9,7 @@ from drone_nav.control import layout as L
 
 
 @register_jitable
-def physics_step(rp, cp, s, t: float, pos, quat, vel, omega, ncon: int, thrust, wrench) -> None:  # noqa: ANN001
+def physics_step(rp, cp, s, t: float, pos, quat, vel, omega, ncon: int, thrust, wrench) -> None:
     """Everything the physics callback does at simulation time ``t`` (s), in order.
 
     1. advance the rotor speeds to ``t``; 2. run the controller loops that are due; 3. rotor thrusts

@@ -1,0 +1,127 @@
+"""Tuning figures of the low-level controller, with PASS/FAIL against the targets, and a plot.
+
+    python eval/tune_controller.py [--plot docs/figures/controller_step.png]
+
+Flies (native controller, default DroneConfig): a 3 s hover at 1 m from a start at 0.7 m; a 0 -> 5 m/s
+step along x (5 s); a 0 -> 10 m/s step (6 s). Measurements come from :mod:`drone_nav.analysis`, the
+same code the controller tests use.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from drone_nav import names
+from drone_nav.airframe import build_airframe_model
+from drone_nav.analysis import StepResponse, fly_step_response, step_metrics, tracking_metrics
+from drone_nav.config import DroneConfig
+from drone_nav.sim import Simulation
+
+
+def _row(name: str, value: float, unit: str, target: str, ok: bool) -> str:
+    return f"{name:<34} {value:>10.4f} {unit:<6} {target:<12} {'PASS' if ok else 'FAIL'}"
+
+
+def _plot(path: Path, runs: list[tuple[str, float, StepResponse]], w_hover: float, w_max: float) -> None:
+    fig, axes = plt.subplots(3, len(runs), figsize=(6 * len(runs), 8), sharex="col", squeeze=False)
+    for col, (title, target, r) in enumerate(runs):
+        ax = axes[0, col]
+        ax.plot(r.t, r.vel[:, 0], label="v_x")
+        ax.plot(r.t, r.vel[:, 1], label="v_y")
+        ax.axhline(target, color="k", ls="--", lw=0.8, label="setpoint")
+        ax.set_ylabel("velocity (m/s)")
+        ax.set_title(title)
+        ax.legend(loc="lower right")
+        ax = axes[1, col]
+        ax.plot(r.t, r.pos[:, 2])
+        ax.axhline(1.0, color="k", ls="--", lw=0.8)
+        ax.set_ylabel("altitude (m)")
+        ax = axes[2, col]
+        for i in range(4):
+            ax.plot(r.t, r.rotor_speeds[:, i], lw=0.9, label=f"rotor {i + 1}")
+        ax.axhline(w_hover, color="k", ls=":", lw=0.8, label="hover")
+        ax.axhline(w_max, color="r", ls="--", lw=0.8, label="max")
+        ax.set_ylabel("rotor speed (rad/s)")
+        ax.set_xlabel("time since step (s)")
+        ax.legend(loc="lower right", fontsize=7, ncol=3)
+    for ax in axes.ravel():
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--plot", type=Path, default=Path("docs/figures/controller_step.png"))
+    args = parser.parse_args()
+
+    cfg = DroneConfig()
+    model = build_airframe_model(cfg)
+    m_total = float(model.body_subtreemass[model.body(names.BODY).id])
+    w_hover = math.sqrt(m_total * cfg.sim.gravity / (4.0 * cfg.airframe.kf))
+    rows: list[str] = []
+    ok_all = True
+
+    def add(name: str, value: float, unit: str, target: str, ok: bool) -> None:
+        nonlocal ok_all
+        ok_all &= ok
+        rows.append(_row(name, value, unit, target, ok))
+
+    # Hover: start 30 cm low, hold 1 m.
+    sim = Simulation(model, cfg)
+    sim.reset(pos=(0.0, 0.0, 0.7), z_sp=1.0)
+    sim.step(round(3.0 / cfg.sim.timestep))
+    z_err = abs(sim.pos[2] - 1.0)
+    w_dev = float(np.max(np.abs(sim.rotor_speeds - w_hover)) / w_hover)
+    add("hover |z - 1 m| after 3 s", z_err * 100, "cm", "< 2 cm", z_err < 0.02)
+    add("hover rotor-speed deviation", w_dev * 100, "%", "< 1 %", w_dev < 0.01)
+
+    r5 = fly_step_response(cfg, 5.0, 5.0, model=model)
+    m5 = step_metrics(r5.t, r5.vel[:, 0], 5.0)
+    t5 = tracking_metrics(r5, z_ref=1.0)
+    add("5 m/s step: rise time 10-90 %", m5["rise_time"], "s", "< 0.8 s", m5["rise_time"] < 0.8)
+    add("5 m/s step: overshoot", m5["overshoot"] * 100, "%", "< 10 %", m5["overshoot"] < 0.10)
+    add("5 m/s step: steady-state error", m5["steady_state_error"] * 100, "%", "< 2 %",
+        m5["steady_state_error"] < 0.02)
+    add("5 m/s step: altitude deviation", t5["altitude_deviation"] * 100, "cm", "< 10 cm",
+        t5["altitude_deviation"] < 0.10)
+    add("5 m/s step: max |yaw|", math.degrees(t5["yaw_deviation"]), "deg", "< 2 deg",
+        t5["yaw_deviation"] < math.radians(2.0))
+
+    r10 = fly_step_response(cfg, 10.0, 6.0, model=model)
+    m10 = step_metrics(r10.t, r10.vel[:, 0], 10.0)
+    t10 = tracking_metrics(r10, z_ref=1.0)
+    held = float(np.max(np.abs(r10.vel[r10.t >= 4.0, 0] - 10.0)) / 10.0)
+    add("10 m/s: max |v - 10| after 4 s", held * 100, "%", "< 2 %", held < 0.02)
+    add("10 m/s: rise time 10-90 %", m10["rise_time"], "s", "(info)", True)
+    add("10 m/s: overshoot", m10["overshoot"] * 100, "%", "(info)", True)
+    add("10 m/s: altitude deviation", t10["altitude_deviation"] * 100, "cm", "< 10 cm",
+        t10["altitude_deviation"] < 0.10)
+    add("10 m/s: peak rotor speed", float(r10.rotor_speeds.max()), "rad/s", f"<= {cfg.airframe.omega_max:g}",
+        float(r10.rotor_speeds.max()) <= cfg.airframe.omega_max)
+
+    print(f"Controller tuning figures (default DroneConfig; hover speed {w_hover:.2f} rad/s, m = {m_total:.3f} kg)")
+    print(f"{'figure':<34} {'value':>10} {'unit':<6} {'target':<12} result")
+    print("-" * 72)
+    print("\n".join(rows))
+    print("-" * 72)
+    print("ALL PASS" if ok_all else "SOME TARGETS MISSED")
+
+    _plot(args.plot, [("0 -> 5 m/s step (x)", 5.0, r5), ("0 -> 10 m/s step (x)", 10.0, r10)],
+          w_hover, cfg.airframe.omega_max)
+    print(f"plot: {args.plot}")
+    return 0 if ok_all else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
