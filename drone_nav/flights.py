@@ -1,0 +1,146 @@
+"""Fly N episodes with any pilot (policy or baseline), record them, and measure them.
+
+A *pilot* is any object with ``reset(core, ids)`` and ``__call__(core, obs) -> actions (N, 2)``.
+Each environment of the :class:`~drone_nav.envs.core.NavCore` flies exactly one episode; the record
+keeps every control step so that plots and videos replay the same flights.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from drone_nav import task
+from drone_nav.envs.core import NavCore
+
+
+class Pilot(Protocol):
+    """What :func:`fly` needs from a policy or a baseline."""
+
+    def reset(self, core: NavCore, ids: np.ndarray) -> None:
+        """Called after the environments ``ids`` start an episode."""
+
+    def __call__(self, core: NavCore, obs: np.ndarray) -> np.ndarray:
+        """Actions (N, 2) in [-1, 1] for observations (N, obs_dim)."""
+        ...
+
+
+@dataclass
+class Flights:
+    """Recorded episodes; T = the longest episode's control steps + 1 (index 0 = the start state).
+
+    Entries past an episode's end repeat its last state.
+    """
+
+    pos: np.ndarray
+    """(N, T, 3) m, world frame."""
+    vel: np.ndarray
+    """(N, T, 3) m/s."""
+    cmd: np.ndarray
+    """(N, T, 2) commanded horizontal velocity, m/s (index t = the command applied after state t)."""
+    qpos: np.ndarray
+    """(N, T, nq) full MuJoCo positions (for video replay)."""
+    steps: np.ndarray
+    """(N,) control steps flown."""
+    outcome: np.ndarray
+    """(N,) outcome codes (:data:`drone_nav.task.OUTCOMES`)."""
+    returns: np.ndarray
+    """(N,) episode returns."""
+    dt: float
+    """Control period, s."""
+    worlds: list
+    """The N episodes' worlds."""
+
+
+def fly(core: NavCore, pilot: Pilot) -> Flights:
+    """Fly one episode in each environment of ``core`` (reset first) and record it."""
+    n = core.nsim
+    obs = core.reset()
+    pilot.reset(core, np.arange(n))
+    tmax = core.env_cfg.max_episode_steps
+    nq = core.sim.qpos.shape[1]
+    pos = np.zeros((n, tmax + 1, 3))
+    vel = np.zeros((n, tmax + 1, 3))
+    cmd = np.zeros((n, tmax + 1, 2))
+    qpos = np.zeros((n, tmax + 1, nq))
+    pos[:, 0], vel[:, 0], qpos[:, 0] = core.sim.pos, core.sim.vel, core.sim.qpos
+    done = np.zeros(n, dtype=bool)
+    steps = np.zeros(n, dtype=np.int64)
+    outcome = np.zeros(n, dtype=np.int64)
+    returns = np.zeros(n)
+    t = 0
+    while not done.all() and t < tmax:
+        action = np.asarray(pilot(core, obs), dtype=np.float64)
+        action[done] = 0.0  # finished drones hover; their records are frozen below
+        obs, reward, _, code = core.step(action)
+        t += 1
+        live = ~done
+        cmd[live, t - 1] = np.clip(action[live], -1, 1) * core.env_cfg.max_command_speed
+        pos[live, t], vel[live, t], qpos[live, t] = core.sim.pos[live], core.sim.vel[live], core.sim.qpos[live]
+        returns[live] += reward[live]
+        ended = live & (code != task.RUNNING)
+        steps[ended] = t
+        outcome[ended] = code[ended]
+        done |= ended
+    t_end = t
+    for arr in (pos, vel, qpos):
+        for i in range(n):
+            arr[i, steps[i] + 1:t_end + 1] = arr[i, steps[i]]
+    return Flights(pos=pos[:, :t_end + 1], vel=vel[:, :t_end + 1], cmd=cmd[:, :t_end + 1], qpos=qpos[:, :t_end + 1],
+                   steps=steps, outcome=outcome, returns=returns, dt=1.0 / core.drone_cfg.controller.velocity_hz,
+                   worlds=list(core.worlds))
+
+
+def episode_metrics(f: Flights, i: int, footprint: float) -> dict[str, float | str | bool]:
+    """Metrics of episode ``i``: outcome, time (s), path length (m), speeds (m/s), energy proxy, clearance (m).
+
+    ``min_clearance_m``: smallest horizontal distance from the drone's centre to an obstacle surface
+    minus the ``footprint`` radius (m); <= 0 means the footprint touched.
+    """
+    k = int(f.steps[i])
+    p = f.pos[i, :k + 1]
+    speed = np.linalg.norm(f.vel[i, 1:k + 1, :2], axis=1) if k else np.zeros(1)
+    u2 = np.sum(f.cmd[i, :k] ** 2, axis=1)
+    energy = float(np.abs(np.diff(np.concatenate([[0.0], u2]))).sum())
+    clearance = f.worlds[i].clearance(p[:, :2])
+    code = int(f.outcome[i])
+    return {
+        "outcome": task.OUTCOMES[code],
+        "success": code == task.ARRIVED,
+        "time_s": k * f.dt,
+        "path_length_m": float(np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1).sum()),
+        "max_speed_mps": float(speed.max()),
+        "mean_speed_mps": float(speed.mean()),
+        "energy_proxy": energy,
+        "min_clearance_m": float(clearance.min() - footprint) if np.isfinite(clearance.min()) else float("inf"),
+        "return": float(f.returns[i]),
+    }
+
+
+def summarize(f: Flights, name: str, footprint: float) -> dict[str, object]:
+    """Per-world summary (the ``worlds[]`` entries of the eval JSON schema, see docs/eval.md)."""
+    eps = [episode_metrics(f, i, footprint) for i in range(len(f.steps))]
+    n = len(eps)
+    ok = [e for e in eps if e["success"]]
+
+    def mean(key: str, rows: list[dict]) -> float | None:
+        vals = [float(r[key]) for r in rows if np.isfinite(float(r[key]))]
+        return float(np.mean(vals)) if vals else None
+
+    return {
+        "name": name,
+        "episodes": n,
+        "success_rate": len(ok) / n,
+        "collision_rate": sum(e["outcome"] in ("collision", "out_of_bounds") for e in eps) / n,
+        "timeout_rate": sum(e["outcome"] == "timeout" for e in eps) / n,
+        "mean_time_to_goal_s": mean("time_s", ok),
+        "mean_path_length_m": mean("path_length_m", ok),
+        "max_speed_mps": max(float(e["max_speed_mps"]) for e in eps),
+        "mean_speed_mps": float(np.mean([e["mean_speed_mps"] for e in eps])),
+        "mean_energy_proxy": mean("energy_proxy", eps),
+        "min_clearance_m": min(float(e["min_clearance_m"]) for e in eps),
+        "mean_return": float(np.mean([e["return"] for e in eps])),
+        "episodes_detail": eps,
+    }

@@ -1,0 +1,112 @@
+"""Offscreen rendering: videos of recorded flights (EGL/OSMesa) and the paper-style plots.
+
+Set ``MUJOCO_GL=egl`` (or ``osmesa``) before importing mujoco for headless machines; the CLIs do.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from drone_nav import names
+from drone_nav.config import DroneConfig
+from drone_nav.flights import Flights
+from drone_nav.world.build import build_model
+
+
+def render_frames(flights: Flights, episode: int = 0, width: int = 640, height: int = 480,
+                  cameras: Sequence[str] = (names.CHASE_CAMERA, names.TOP_CAMERA), drone_cfg: DroneConfig | None = None,
+                  progress: bool = True, max_frames: int | None = None) -> list[np.ndarray]:
+    """Frames (H, len(cameras) * W, 3) uint8 of one recorded episode, one per control step (50 fps).
+
+    The views are side by side: by default the chase camera and the top-down view. Shadows are off.
+    """
+    world = flights.worlds[episode]
+    model = build_model(world, drone_cfg).model
+    model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
+    model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+    data = mujoco.MjData(model)
+    renderer = mujoco.Renderer(model, height=height, width=width)
+    n = int(flights.steps[episode]) + 1
+    if max_frames is not None:
+        n = min(n, max_frames)
+    frames = []
+    steps = range(n)
+    if progress:
+        from tqdm import tqdm  # noqa: PLC0415
+
+        steps = tqdm(steps, desc="rendering", unit="frame")
+    try:
+        for t in steps:
+            data.qpos[:] = flights.qpos[episode, t]
+            mujoco.mj_kinematics(model, data)
+            mujoco.mj_camlight(model, data)
+            views = []
+            for cam in cameras:
+                renderer.update_scene(data, camera=cam)
+                renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+                views.append(renderer.render())
+            frames.append(np.concatenate(views, axis=1))
+    finally:
+        renderer.close()
+    return frames
+
+
+def write_video(frames: Sequence[np.ndarray], path: str | Path, fps: int = 50) -> Path:
+    """Encode frames to ``path`` (mp4 via imageio-ffmpeg), written to a temp file then moved into place."""
+    import imageio.v2 as imageio  # noqa: PLC0415
+
+    path = Path(path)
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    with imageio.get_writer(tmp, fps=fps, codec="libx264", quality=7, macro_block_size=16) as w:
+        for f in frames:
+            w.append_data(f)
+    tmp.replace(path)
+    return path
+
+
+def plot_flights(groups: dict[str, Flights], path: str | Path, episode_limit: int = 20) -> Path:
+    """Figure 12/13b style: X-Y trajectories over the obstacle map, and speed / commanded speed vs time.
+
+    ``groups`` maps a label (e.g. 'policy', 'baseline') to its flights (same world expected).
+    """
+    import matplotlib  # noqa: PLC0415
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    fig, (ax, axv) = plt.subplots(1, 2, figsize=(13, 5.5), gridspec_kw={"width_ratios": [1, 1.3]})
+    first = next(iter(groups.values()))
+    w = first.worlds[0]
+    for x, y, r, _ in w.cylinders:
+        ax.add_patch(plt.Circle((x, y), r, color="0.35"))
+    for m in w.meshes:
+        fp = m.footprint_xy
+        ax.fill(fp[:, 0], fp[:, 1], color="0.55")
+    ax.plot(*w.start[:2], "o", color="tab:blue", ms=10, label="start")
+    ax.add_patch(plt.Rectangle(w.goal[:2] - 0.3, 0.6, 0.6, color="gold", label="goal"))
+    ax.add_patch(plt.Circle(w.goal[:2], w.goal_radius, fill=False, ls="--", color="goldenrod"))
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for c, (label, f) in zip(colors[1:], groups.items(), strict=False):
+        for i in range(min(len(f.steps), episode_limit)):
+            k = int(f.steps[i]) + 1
+            ax.plot(f.pos[i, :k, 0], f.pos[i, :k, 1], color=c, lw=1.2, alpha=0.8, label=label if i == 0 else None)
+        t = np.arange(int(f.steps[0]) + 1) * f.dt
+        k = int(f.steps[0]) + 1
+        axv.plot(t, np.linalg.norm(f.vel[0, :k, :2], axis=1), color=c, label=f"{label} speed")
+        axv.plot(t[:-1], np.linalg.norm(f.cmd[0, :k - 1], axis=1), color=c, ls="--", label=f"{label} command")
+    b = w.bounds
+    ax.set(xlim=(b[0], b[2]), ylim=(b[1], b[3]), aspect="equal", xlabel="x (m)", ylabel="y (m)",
+           title=f"trajectories: {w.name}")
+    ax.legend(loc="upper left", fontsize=8)
+    axv.set(xlabel="time (s)", ylabel="horizontal speed (m/s)", title="speed and commanded speed (episode 0)")
+    axv.grid(alpha=0.3)
+    axv.legend(fontsize=8)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
