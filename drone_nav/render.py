@@ -43,6 +43,7 @@ def render_frames(flights: Flights, episode: int = 0, width: int = 640, height: 
         for t in steps:
             data.qpos[:] = flights.qpos[episode, t]
             mujoco.mj_kinematics(model, data)
+            mujoco.mj_comPos(model, data)  # subtree centres of mass: the tracking camera follows them
             mujoco.mj_camlight(model, data)
             views = []
             for cam in cameras:

@@ -93,6 +93,7 @@ class DroneNavEnv(gym.Env):
             self._render_data = mujoco.MjData(model)
         self.core.sim.batch.get_data(0, self._render_data)
         mujoco.mj_kinematics(model, self._render_data)
+        mujoco.mj_comPos(model, self._render_data)  # the tracking camera follows the subtree centre of mass
         mujoco.mj_camlight(model, self._render_data)
         self._renderer.update_scene(self._render_data, camera=self._camera)
         self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0

@@ -91,7 +91,8 @@ def build_world_spec(world: World, cfg: DroneConfig | None = None, n_slots: int 
                 pos=[world.start[0], world.start[1], 0.005], size=[0.3, 0.005, 0.0], rgba=[0.2, 0.4, 1.0, 0.8])
     cx, cy = 0.5 * (b[0] + b[2]), 0.5 * (b[1] + b[3])
     extent = max(b[2] - b[0], b[3] - b[1])
-    wb.add_camera(name=names.TOP_CAMERA, pos=[cx, cy, 1.1 * extent], fovy=60.0)
+    wb.add_camera(name=names.TOP_CAMERA, pos=[cx, cy, 20.0], fovy=1.05 * extent,
+                  proj=mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC)  # orthographic: fovy is the view height, m
     spec.body(names.BODY).add_camera(name=names.CHASE_CAMERA, mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM,
                                      pos=[-3.0, -3.0, 2.5], xyaxes=[0.7071, -0.7071, 0, 0.35, 0.35, 0.87])
     return spec
