@@ -95,10 +95,11 @@ def _random(cfg: WorldConfig, rng: np.random.Generator) -> np.ndarray:
         if len(pts) and len(cand):
             d = np.linalg.norm(cand[:, None, :] - pts[None, :, :], axis=-1).min(axis=1)
             cand = cand[d >= min_d]
-        new: list[np.ndarray] = []
-        for c in cand:
-            if not new or np.min(np.linalg.norm(np.asarray(new) - c, axis=1)) >= min_d:
-                new.append(c)
+        new: list[tuple[float, float]] = []  # plain floats: far faster than numpy for a few dozen points
+        d2 = min_d * min_d
+        for cx, cy in cand.tolist():
+            if all((cx - ax) ** 2 + (cy - ay) ** 2 >= d2 for ax, ay in new):
+                new.append((cx, cy))
                 if len(pts) + len(new) == cfg.count:
                     break
         if new:

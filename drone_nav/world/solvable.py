@@ -359,6 +359,17 @@ def is_solvable(world: World, drone_radius: float = DEFAULT_DRONE_RADIUS,
                 resolution: float = DEFAULT_RESOLUTION) -> bool:
     """True when a drone disc of ``drone_radius`` (m) can fly from start to goal.
 
-    Searched on a grid of ``resolution`` m (see :func:`shortest_path`).
+    Decided on the grid of :func:`shortest_path` (``resolution`` m). Its moves never cut corners,
+    so a path exists exactly when start and goal share a 4-connected component of free cells: one
+    connected-component labelling (scipy.ndimage, ~0.3 ms for 160 x 160 cells) instead of a search.
     """
-    return shortest_path(world, drone_radius, resolution) is not None
+    grid = occupancy_grid(world, drone_radius, resolution)
+    free = ~grid.blocked
+    sy, sx = grid.cell_of(world.start[:2])
+    gy, gx = grid.cell_of(world.goal[:2])
+    if not (free[sy, sx] and free[gy, gx]):
+        return False
+    from scipy import ndimage  # noqa: PLC0415
+
+    labels, _ = ndimage.label(free)
+    return bool(labels[sy, sx] == labels[gy, gx])
