@@ -13,7 +13,7 @@
   <custom>
     <!-- Filled by drone_nav.airframe from the config; must be the model's first two numerics. -->
     <numeric name="drone_nav_rotor" size="29"/>
-    <numeric name="drone_nav_control" size="39"/>
+    <numeric name="drone_nav_control" size="40"/>
   </custom>
 
   <visual>

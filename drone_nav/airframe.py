@@ -115,6 +115,7 @@ def write_params(model: mujoco.MjModel, cfg: DroneConfig | None = None) -> None:
     cp[L.C_MAX_RATE_I] = cc.max_rate_integral
     cp[L.C_DEFAULT_ALT] = cc.default_altitude
     cp[L.C_MAX_VXY] = cc.max_vel_xy
+    cp[L.C_ATT_RESERVE] = cc.attitude_reserve
     a0, a1 = int(model.numeric_adr[0]), int(model.numeric_adr[1])
     model.numeric_data[a0:a0 + L.ROTOR_SIZE] = rp
     model.numeric_data[a1:a1 + L.CTRL_SIZE] = cp

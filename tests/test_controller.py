@@ -302,3 +302,26 @@ def test_velocity_step_with_large_yaw_change(cfg: DroneConfig, model: mujoco.MjM
     assert z_min > 0.9  # tilt priority: the heading change costs < 10 cm of altitude
     assert sim.pos[0] > 15.0 and abs(sim.pos[1]) < 0.3
     assert yaw_of(*sim.quat) == pytest.approx(3.0, abs=0.02)
+
+
+@pytest.mark.parametrize(("mean", "std"), [(0.0, 0.1), (0.0, 0.707), (0.5, 0.1), (0.5, 0.707)])
+def test_altitude_holds_under_jittery_velocity_commands(mean: float, std: float) -> None:
+    """Exploration noise (paper: covariance 0.5, std 0.707 of the action) must not crash the drone.
+
+    32 drones over 8 s in an empty arena, a new random velocity command every 20 ms (action units of
+    10 m/s): attitude demands saturate the rotors, and the mixer keeps the collective first.
+    """
+    from drone_nav.envs.core import NavCore
+    from drone_nav.world import World
+
+    world = World(name="empty", bounds=np.array([-60.0, -60.0, 60.0, 60.0]), start=np.array([0.0, 0.0, 1.0]),
+                  goal=np.array([50.0, 50.0, 1.0]), goal_radius=0.5)
+    core = NavCore(world, 32, seed=0)
+    core.reset()
+    rng = np.random.default_rng(0)
+    z_min = np.full(32, np.inf)
+    for _ in range(400):
+        _, _, _, code = core.step(mean + rng.normal(0.0, std, (32, 2)))
+        z_min = np.minimum(z_min, core.sim.pos[:, 2])
+        assert not np.any(code == 2), f"drones {np.flatnonzero(code == 2)} crashed"
+    assert z_min.min() > 0.6

@@ -62,6 +62,8 @@ class ControllerConfig:
     max_rate_integral: float = 0.5
     """Clamp on each rate integrator, rad/s * s."""
 
+    attitude_reserve: float = 0.2
+    """Share of a rotor's maximum thrust always left to roll/pitch when the collective saturates, 1."""
     default_altitude: float = 1.0
     """Altitude setpoint until one is commanded, m."""
 
@@ -72,6 +74,7 @@ class ControllerConfig:
         base.non_negative(self, "kp_rate", "ki_rate", "kd_rate", "max_rate_integral")
         base.finite(self, "default_altitude")
         base.in_range(self, "max_tilt", 1e-3, math.radians(80.0))
+        base.in_range(self, "attitude_reserve", 0.0, 0.5)
         for f in ("kp_rate", "ki_rate", "kd_rate"):
             if len(getattr(self, f)) != 3:
                 raise base.ConfigError(self, f, "needs 3 values (roll, pitch, yaw)")

@@ -16,9 +16,10 @@ thrusts f_i = MT + sR_i MR + sP_i MP + sY_i MY (the rows of Eq. 10) the body mom
 tau_x = 4 a MR, tau_y = 4 a MP, tau_z = 4 km MY (a: hub offset along x and y), and MT is a quarter
 of the collective thrust, so MT, MR, MP, MY are all in newtons of per-rotor thrust.
 
-Saturation priority (each rotor thrust must stay in [0, f_max]): roll/pitch moments first (scaled
-down only if their spread alone exceeds f_max), then the collective thrust (shifted to make room
-for them), then yaw (scaled by the largest factor in [0, 1] that still fits).
+Saturation priority (each rotor thrust must stay in [0, f_max]): the collective thrust first (kept
+within [r, f_max - r], r = attitude_reserve * f_max, so altitude holds under any attitude demand),
+then roll/pitch (scaled into the room left around the collective, at least r), then yaw (scaled by
+the largest factor in [0, 1] that still fits).
 
 Loops are scheduled from simulation time ``t`` (s), not call counts: a loop runs when
 ``t >= t_next`` and then sets ``t_next`` to the next multiple of its period, so extra calls at the
@@ -233,25 +234,20 @@ def rate_loop(cp, s, qx: float, qy: float, p: float, q: float, r: float) -> None
     my = tz / (4.0 * cp[L.C_KM])
     # Collective thrust: hold the vertical force whatever the tilt (cos(tilt) = R33).
     r33 = 1.0 - 2.0 * (qx * qx + qy * qy)
-    r33 = max(r33, 0.5 * math.cos(cp[L.C_MAX_TILT]))
+    r33 = max(r33, math.cos(cp[L.C_MAX_TILT]))
     mt = 0.25 * s[L.S_FZ] / r33
     fmax = cp[L.C_KF] * cp[L.C_WMAX] * cp[L.C_WMAX]
-    # Priority 1: roll/pitch differential must fit in [0, fmax].
-    dmin = 1e300
-    dmax = -1e300
-    for i in range(4):
-        di = MIX_R[i] * mr + MIX_P[i] * mp
-        dmin = min(dmin, di)
-        dmax = max(dmax, di)
-    spread = dmax - dmin
-    if spread > fmax:
-        scale = fmax / spread
-        mr *= scale
-        mp *= scale
-        dmin *= scale
-        dmax *= scale
-    # Priority 2: collective thrust shifted into the room the differential leaves.
-    mt = _clip(mt, -dmin, fmax - dmax)
+    # Priority 1: the collective (altitude), kept inside [reserve, fmax - reserve] so that roll and
+    # pitch always keep at least `reserve` newtons of authority per rotor.
+    reserve = cp[L.C_ATT_RESERVE] * fmax
+    mt = _clip(mt, reserve, fmax - reserve)
+    # Priority 2: the roll/pitch differential (+-(MR +- MP) per rotor: symmetric) scaled into the room
+    # the collective leaves on both sides.
+    room = min(mt, fmax - mt)
+    need = abs(mr) + abs(mp)
+    if need > room:
+        mr *= room / need
+        mp *= room / need
     # Priority 3: yaw scaled to whatever headroom is left.
     lam = 1.0
     for i in range(4):

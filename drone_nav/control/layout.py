@@ -48,7 +48,7 @@ CTRL_FIELDS = _enumerate(
     "kp_z", "max_vz", "kp_vz", "ki_vz", "max_acc_z",
     "kp_att_rp", "kp_att_yaw", "max_rate_rp", "max_rate_yaw",
     "kp_p", "kp_q", "kp_r", "ki_p", "ki_q", "ki_r", "kd_p", "kd_q", "kd_r", "max_rate_integral",
-    "default_altitude", "max_vel_xy",
+    "default_altitude", "max_vel_xy", "attitude_reserve",
 )
 C_MAGIC, C_VERSION = 0, 1
 C_P_RATE, C_P_ATT, C_P_VEL = 2, 3, 4
@@ -60,6 +60,7 @@ C_KP_RATE, C_KI_RATE, C_KD_RATE = 27, 30, 33  # 3 each
 C_MAX_RATE_I = 36
 C_DEFAULT_ALT = 37
 C_MAX_VXY = 38
+C_ATT_RESERVE = 39
 CTRL_SIZE = len(CTRL_FIELDS)
 
 # ---- controller state (MjData.userdata) ------------------------------------------------------------
@@ -100,7 +101,7 @@ def _check() -> None:
                        "max_tilt": C_MAX_TILT, "kp_z": C_KP_Z, "max_acc_z": C_MAX_AZ, "kp_att_rp": C_KP_ATT_RP,
                        "max_rate_yaw": C_MAX_RATE_Y, "kp_p": C_KP_RATE, "ki_p": C_KI_RATE, "kd_p": C_KD_RATE,
                        "max_rate_integral": C_MAX_RATE_I, "default_altitude": C_DEFAULT_ALT,
-                       "max_vel_xy": C_MAX_VXY}),
+                       "max_vel_xy": C_MAX_VXY, "attitude_reserve": C_ATT_RESERVE}),
         (STATE_FIELDS, {"sp_valid": S_SP_VALID, "n_vel_updates": S_NVEL, "t_motor": S_T_MOTOR, "fz_des": S_FZ,
                         "r_sp": S_R_SP, "r_prev": S_R_PREV, "my": S_MY, "w1": S_W, "wsp1": S_WSP}),
     ]
