@@ -1,0 +1,167 @@
+"""PPO hyperparameters (Liu & Suzuki 2023, Algorithm 1 and Table 2) as a frozen, validated dataclass.
+
+Units: frames are environment control steps summed over the parallel environments (one control
+step = 1 / ``ControllerConfig.velocity_hz`` = 0.02 s of flight); rates are per gradient step.
+The preset files under ``train/`` (``paper.toml``, ``fast.toml``) fill these fields.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+from typing import Any
+
+from drone_nav.config import base
+
+ADVANTAGES = ("gae", "paper")
+ACTIVATIONS = ("relu", "tanh")
+DISTRIBUTIONS = ("normal", "tanh_normal")
+DEVICES = ("cpu",)
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """Clipped-objective PPO with a Gaussian actor and a state-value critic."""
+
+    num_envs: int = 64
+    """Parallel simulated drones stepped together (-)."""
+    frames_per_batch: int = 25_600
+    """Frames collected per iteration over all drones (Table 2 "timesteps per batch"); must be a multiple of
+    num_envs. Every drone is reset at the start of each iteration (Algorithm 1 line 4), so keep
+    frames_per_batch / num_envs >= the episode limit to let every drone fly one full-length episode."""
+    total_frames: int = 10_000_000
+    """Training budget, frames (Table 2 "max steps"); rounded down to whole iterations."""
+    epochs: int = 4
+    """Passes over each batch per iteration (Table 2 "parameter update times per iteration")."""
+    minibatch_size: int = 6_400
+    """Frames per gradient step; must divide frames_per_batch (= frames_per_batch: one full-batch step per epoch)."""
+    lr: float = 1e-3
+    """Adam learning rate, per gradient step (Table 2: 3e-4)."""
+    anneal_lr: bool = False
+    """Linearly decay the learning rate to 0 over total_frames."""
+    clip_epsilon: float = 0.2
+    """PPO ratio clip epsilon of Eq. (13) (-)."""
+    gamma: float = 0.99
+    """Discount per control step (Table 2 "discount rate of reward") (-)."""
+    gae_lambda: float = 0.95
+    """GAE lambda (-); used only when advantage = 'gae'."""
+    advantage: str = "gae"
+    """'gae': generalised advantage estimation with gae_lambda. 'paper': Algorithm 1 lines 13-14 / Eq. (11),
+    rewards-to-go R_t = sum_k gamma^k r_{t+k} minus V(s_t); computed with TorchRL's GAE at lambda = 1, which is
+    exactly the discounted return minus V (bootstrapped with V only where a trajectory is cut by the time limit
+    or the batch end, never after a crash or an arrival)."""
+    normalize_advantage: bool = True
+    """Standardise advantages per minibatch (as the reference PPO implementations the paper follows do)."""
+    hidden: tuple[int, ...] = (64, 64)
+    """Hidden layer widths of both actor and critic MLPs (-); (64, 64) is the paper's three-layer net (Fig. 9)."""
+    activation: str = "tanh"
+    """Hidden activation: 'relu' (paper) or 'tanh'."""
+    distribution: str = "normal"
+    """Action distribution: 'normal' (a Gaussian, the env clips actions to [-1, 1]; paper) or 'tanh_normal'
+    (squashed into [-1, 1])."""
+    learned_std: bool = True
+    """Learn a state-independent log standard deviation per action (False: fixed at init_std, as in the paper)."""
+    init_std: float = 0.5
+    """Initial (or fixed) standard deviation of each action, in action units ([-1, 1] = +-max_command_speed).
+    The paper's "covariance matrix element value 0.5" is a diagonal covariance of 0.5, i.e.
+    std = sqrt(0.5) = 0.7071 (the paper preset uses that)."""
+    entropy_coef: float = 0.0
+    """Weight of the entropy bonus in the loss (-)."""
+    critic_coef: float = 0.5
+    """Weight of the critic's squared error (Eq. 14) in the loss (-)."""
+    max_grad_norm: float = 0.5
+    """Global gradient-norm clip (-); inf disables clipping (paper)."""
+    normalize_obs: bool = True
+    """Standardise observations with running mean/std (updated after each iteration, frozen within one and
+    stored in checkpoints)."""
+    seed: int = 0
+    """Seed of the networks' initialisation, action sampling and the training environments' start noise."""
+    eval_every: int = 5
+    """Evaluate the deterministic policy every this many iterations (0: only at the end)."""
+    eval_episodes: int = 100
+    """Evaluation episodes (one per evaluation drone, deterministic mean action)."""
+    eval_seed: int = 1_000_003
+    """Seed of the evaluation episodes' start perturbations (the same episodes at every evaluation)."""
+    device: str = "cpu"
+    """Torch device (only 'cpu' is supported)."""
+    torch_threads: int = 1
+    """Torch intra-op threads for the networks (the physics uses the other core)."""
+    env_threads: int = 0
+    """MuJoCo batch threads for the physics (0: in the calling thread)."""
+
+    def __post_init__(self) -> None:
+        base.positive_int(self, "num_envs", "frames_per_batch", "total_frames", "epochs", "minibatch_size",
+                          "eval_episodes", "torch_threads")
+        for f in ("seed", "eval_every", "eval_seed", "env_threads"):
+            v = getattr(self, f)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 0:
+                raise base.ConfigError(self, f, f"must be an integer >= 0, got {v!r}")
+        base.positive(self, "lr", "init_std")
+        base.in_range(self, "clip_epsilon", 1e-6, 1.0)
+        base.in_range(self, "gamma", 0.0, 1.0)
+        base.in_range(self, "gae_lambda", 0.0, 1.0)
+        base.non_negative(self, "entropy_coef", "critic_coef")
+        if not (isinstance(self.max_grad_norm, (int, float)) and self.max_grad_norm > 0
+                and not math.isnan(self.max_grad_norm)):
+            raise base.ConfigError(self, "max_grad_norm", f"must be > 0 (inf disables), got {self.max_grad_norm!r}")
+        base.one_of(self, "advantage", ADVANTAGES)
+        base.one_of(self, "activation", ACTIVATIONS)
+        base.one_of(self, "distribution", DISTRIBUTIONS)
+        base.one_of(self, "device", DEVICES)
+        if not isinstance(self.hidden, tuple) or not self.hidden or any(
+                not isinstance(h, int) or isinstance(h, bool) or h < 1 for h in self.hidden):
+            raise base.ConfigError(self, "hidden", f"must be a non-empty tuple of integers >= 1, got {self.hidden!r}")
+        if self.frames_per_batch % self.num_envs:
+            raise base.ConfigError(self, "frames_per_batch", f"{self.frames_per_batch} is not a multiple of "
+                                   f"num_envs = {self.num_envs}")
+        if self.frames_per_batch % self.minibatch_size:
+            raise base.ConfigError(self, "minibatch_size", f"{self.minibatch_size} does not divide "
+                                   f"frames_per_batch = {self.frames_per_batch}")
+        if self.total_frames < self.frames_per_batch:
+            raise base.ConfigError(self, "total_frames", f"{self.total_frames} is less than one batch "
+                                   f"(frames_per_batch = {self.frames_per_batch})")
+
+    @property
+    def steps_per_env(self) -> int:
+        """Control steps each drone takes per iteration."""
+        return self.frames_per_batch // self.num_envs
+
+    @property
+    def iterations(self) -> int:
+        """Training iterations (whole batches) in total_frames."""
+        return self.total_frames // self.frames_per_batch
+
+    @property
+    def minibatches(self) -> int:
+        """Gradient steps per epoch."""
+        return self.frames_per_batch // self.minibatch_size
+
+    @property
+    def lmbda(self) -> float:
+        """The lambda handed to TorchRL's GAE: gae_lambda, or 1.0 for the paper's rewards-to-go minus V."""
+        return 1.0 if self.advantage == "paper" else self.gae_lambda
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-JSON form (tuples become lists)."""
+        d = asdict(self)
+        d["hidden"] = list(self.hidden)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], base_cfg: PPOConfig | None = None) -> PPOConfig:
+        """Build from a (possibly partial) dict over ``base_cfg`` (default: the class defaults).
+
+        Raises :class:`~drone_nav.config.base.ConfigError` on an unknown key or a bad value.
+        """
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise base.ConfigError(cls.__name__, unknown[0], f"unknown field (known: {sorted(known)})")
+        merged = (base_cfg or cls()).to_dict()
+        merged.update(d)
+        merged["hidden"] = tuple(merged["hidden"])
+        for f in ("max_grad_norm", "lr", "init_std", "clip_epsilon", "gamma", "gae_lambda", "entropy_coef",
+                  "critic_coef"):
+            if isinstance(merged[f], int) and not isinstance(merged[f], bool):
+                merged[f] = float(merged[f])
+        return cls(**merged)

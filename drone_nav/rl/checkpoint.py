@@ -1,0 +1,90 @@
+"""Self-describing training checkpoints, written atomically and loaded with ``weights_only=True``.
+
+A checkpoint is a dict of tensors and plain Python values:
+
+- ``format`` (int), ``version`` (``drone_nav.__version__``), ``config`` (JSON string: the resolved run config,
+  PPO + env + world source), ``world`` (JSON string: name, bounds, start, goal, goal_radius, cylinders),
+- ``iteration`` (iterations completed), ``frames`` (frames collected so far), ``wall_time`` (s trained so far),
+- ``actor``, ``critic``, ``optimizer`` state dicts, ``obs_stats`` (running mean/var/count of observations),
+- ``rng`` (torch CPU RNG state at the iteration boundary), ``history`` (per-episode returns, best eval success).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+import drone_nav
+from drone_nav.world.files import atomic_write
+from drone_nav.world.layout import World
+
+FORMAT = 1
+"""Checkpoint layout version."""
+REQUIRED = ("format", "version", "config", "world", "iteration", "frames", "actor", "critic", "optimizer",
+            "obs_stats", "rng", "history")
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint file is missing, truncated, corrupt or of an unknown layout (the message names the file)."""
+
+
+def world_description(world: World) -> dict[str, Any]:
+    """Plain-JSON description of a world: name, bounds, start, goal, goal_radius (m), cylinders (K, 4)."""
+    return {"name": world.name, "bounds": world.bounds.tolist(), "start": world.start.tolist(),
+            "goal": world.goal.tolist(), "goal_radius": world.goal_radius, "cylinders": world.cylinders.tolist(),
+            "n_meshes": len(world.meshes)}
+
+
+def save_checkpoint(path: str | os.PathLike[str], state: dict[str, Any]) -> None:
+    """Write ``state`` (see module doc; ``format`` and ``version`` are filled in) atomically to ``path``."""
+    state = {"format": FORMAT, "version": drone_nav.__version__, **state}
+    missing = [k for k in REQUIRED if k not in state]
+    if missing:
+        raise ValueError(f"checkpoint state lacks {missing}")
+    for k in ("config", "world"):
+        if not isinstance(state[k], str):
+            state[k] = json.dumps(state[k])
+    buf = io.BytesIO()
+    torch.save(state, buf)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write(path, buf.getvalue())
+
+
+def load_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """Load a checkpoint safely (``torch.load(weights_only=True)``); ``config``/``world`` come back as dicts.
+
+    Raises :class:`CheckpointError` naming ``path`` when it is missing, unreadable, truncated or incomplete.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {path}: no such file")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # truncated zip, bad pickle, disallowed global: all mean "not a good checkpoint"
+        raise CheckpointError(f"checkpoint {path} is corrupt or truncated ({type(err).__name__}: {err})") from err
+    if not isinstance(state, dict):
+        raise CheckpointError(f"checkpoint {path}: expected a dict, got {type(state).__name__}")
+    missing = [k for k in REQUIRED if k not in state]
+    if missing:
+        raise CheckpointError(f"checkpoint {path}: missing entries {missing}")
+    if state["format"] != FORMAT:
+        raise CheckpointError(f"checkpoint {path}: layout format {state['format']}, this code reads {FORMAT}")
+    try:
+        state["config"] = json.loads(state["config"])
+        state["world"] = json.loads(state["world"])
+    except (TypeError, json.JSONDecodeError) as err:
+        raise CheckpointError(f"checkpoint {path}: config/world are not valid JSON ({err})") from err
+    return state
+
+
+def world_from_description(d: dict[str, Any]) -> World:
+    """Rebuild a cylinder world from :func:`world_description` (mesh obstacles are not stored)."""
+    return World(name=d["name"], bounds=np.array(d["bounds"]), start=np.array(d["start"]), goal=np.array(d["goal"]),
+                 goal_radius=float(d["goal_radius"]), cylinders=np.array(d["cylinders"], dtype=float).reshape(-1, 4))

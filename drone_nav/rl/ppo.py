@@ -1,0 +1,145 @@
+"""PPO wiring: environment with transforms, collector, advantage, loss, replay buffer, optimiser.
+
+Each ``make_*`` builds one piece from the typed configs; :mod:`drone_nav.train` strings them together.
+Randomness per iteration comes from :func:`iteration_seed` (seed, iteration), so a run resumed at an
+iteration boundary replays exactly what an uninterrupted run does.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from tensordict import TensorDictBase
+from torchrl.collectors import Collector
+from torchrl.data import LazyTensorStorage, ReplayBuffer
+from torchrl.data.replay_buffers import SamplerWithoutReplacement
+from torchrl.envs import Compose, EnvBase, ObservationNorm, RewardSum, TransformedEnv
+from torchrl.modules import ProbabilisticActor, ValueOperator
+from torchrl.objectives import ClipPPOLoss
+from torchrl.objectives.value import GAE
+
+from drone_nav.config.env import EnvConfig
+from drone_nav.config.ppo import PPOConfig
+from drone_nav.envs.core import WorldSource
+from drone_nav.envs.torchrl_env import DroneNavBatchEnv
+from drone_nav.world.layout import World
+
+
+def iteration_seed(seed: int, iteration: int, stream: int = 0) -> int:
+    """A 63-bit seed for ``iteration`` of a run seeded ``seed`` (independent ``stream``s: env, torch)."""
+    ss = np.random.SeedSequence([int(seed), int(iteration), int(stream)])
+    return int(ss.generate_state(2, np.uint64)[0] >> np.uint64(1))
+
+
+class RunningStats:
+    """Running mean and variance of observations (D,), float64, merged batch by batch (Chan et al.)."""
+
+    def __init__(self, dim: int, eps: float = 1e-4) -> None:
+        self.count = torch.tensor(eps, dtype=torch.float64)
+        self.mean = torch.zeros(dim, dtype=torch.float64)
+        self.var = torch.ones(dim, dtype=torch.float64)
+
+    def update(self, x: torch.Tensor) -> None:
+        """Merge a batch x (M, D)."""
+        x = x.reshape(-1, self.mean.numel()).to(torch.float64)
+        n = torch.tensor(float(x.shape[0]), dtype=torch.float64)
+        bmean, bvar = x.mean(0), x.var(0, unbiased=False)
+        delta = bmean - self.mean
+        tot = self.count + n
+        self.mean = self.mean + delta * n / tot
+        self.var = (self.var * self.count + bvar * n + delta.square() * self.count * n / tot) / tot
+        self.count = tot
+
+    def loc_scale(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """(loc, scale) float32 for ``ObservationNorm(standard_normal=True)``; scale >= 1e-3."""
+        return self.mean.float(), self.var.sqrt().clamp_min(1e-3).float()
+
+    def state_dict(self) -> dict[str, torch.Tensor]:
+        """Tensors only (loads under ``weights_only=True``)."""
+        return {"count": self.count.clone(), "mean": self.mean.clone(), "var": self.var.clone()}
+
+    def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
+        """Restore :meth:`state_dict`."""
+        self.count, self.mean, self.var = (state[k].clone().to(torch.float64) for k in ("count", "mean", "var"))
+
+
+def obs_norm(env: EnvBase) -> ObservationNorm:
+    """The ObservationNorm of an env built by :func:`make_env`."""
+    return env.transform[0]  # type: ignore[index,return-value]
+
+
+def set_obs_norm(env: EnvBase, stats: RunningStats | None) -> None:
+    """Load ``stats`` into the env's ObservationNorm (identity when None)."""
+    norm = obs_norm(env)
+    if stats is None:
+        norm.loc.zero_()
+        norm.scale.fill_(1.0)
+    else:
+        loc, scale = stats.loc_scale()
+        norm.loc.copy_(loc)
+        norm.scale.copy_(scale)
+
+
+def make_env(world: World | WorldSource, num_envs: int, env_cfg: EnvConfig, seed: int,
+             nthread: int = 0) -> TransformedEnv:
+    """The batched env with ObservationNorm (identity until :func:`set_obs_norm`) and RewardSum.
+
+    Keys added: "observation" standardised in place, ("next", "episode_reward") (N, 1) running return.
+    """
+    base = DroneNavBatchEnv(world, num_envs=num_envs, env_cfg=env_cfg, nthread=nthread, seed=seed)
+    d = env_cfg.obs_dim
+    norm = ObservationNorm(loc=torch.zeros(d), scale=torch.ones(d), in_keys=["observation"], standard_normal=True)
+    return TransformedEnv(base, Compose(norm, RewardSum()))
+
+
+class IterationSeeder:
+    """Collector pre-collect hook: before iteration k, reseed the env and torch from (seed, k).
+
+    The collector then resets every drone (``reset_at_each_iter``), so iteration k's data depend only on
+    (seed, k) and the weights: resuming at an iteration boundary is exact.
+    """
+
+    def __init__(self, env: EnvBase, seed: int, iteration: int = 0) -> None:
+        self.env = env
+        self.seed = seed
+        self.iteration = iteration
+
+    def __call__(self) -> None:
+        """Reseed for ``self.iteration`` and advance it."""
+        self.env.set_seed(iteration_seed(self.seed, self.iteration, 0), static_seed=True)
+        torch.manual_seed(iteration_seed(self.seed, self.iteration, 1))
+        self.iteration += 1
+
+
+def make_collector(env: EnvBase, actor: ProbabilisticActor, cfg: PPOConfig, seeder: IterationSeeder) -> Collector:
+    """Single-process collector: ``frames_per_batch`` frames per iteration, shaped (num_envs, steps_per_env)."""
+    return Collector(env, actor, frames_per_batch=cfg.frames_per_batch, total_frames=-1, reset_at_each_iter=True,
+                     pre_collect_hook=seeder, trust_policy=True, auto_register_policy_transforms=False)
+
+
+def make_advantage(cfg: PPOConfig, critic: ValueOperator) -> GAE:
+    """GAE(gamma, lambda); lambda = 1 for the paper's rewards-to-go minus V (see ``PPOConfig.advantage``)."""
+    return GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=critic, average_gae=False)
+
+
+def make_loss(cfg: PPOConfig, actor: ProbabilisticActor, critic: ValueOperator) -> ClipPPOLoss:
+    """Clipped surrogate (Eq. 12-13) + critic_coef * squared error (Eq. 14) - entropy_coef * entropy."""
+    return ClipPPOLoss(actor, critic, clip_epsilon=cfg.clip_epsilon, entropy_bonus=cfg.entropy_coef > 0,
+                       entropy_coeff=cfg.entropy_coef, critic_coeff=cfg.critic_coef, loss_critic_type="l2",
+                       normalize_advantage=cfg.normalize_advantage)
+
+
+def make_buffer(cfg: PPOConfig) -> ReplayBuffer:
+    """One batch, sampled in ``minibatch_size`` chunks without replacement (one epoch per pass)."""
+    return ReplayBuffer(storage=LazyTensorStorage(cfg.frames_per_batch),
+                        sampler=SamplerWithoutReplacement(), batch_size=cfg.minibatch_size)
+
+
+def make_optimizer(cfg: PPOConfig, loss: ClipPPOLoss) -> torch.optim.Adam:
+    """One Adam over actor and critic parameters (per-parameter, so equivalent to the paper's two)."""
+    return torch.optim.Adam(loss.parameters(), lr=cfg.lr, eps=1e-5)
+
+
+def flat_time_major(data: TensorDictBase) -> TensorDictBase:
+    """(N, T) collector output -> (T*N,) ordered by time step, then env."""
+    return data.transpose(0, 1).reshape(-1)

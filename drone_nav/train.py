@@ -1,0 +1,383 @@
+"""Train the navigation policy with PPO: ``python -m drone_nav.train [--preset fast|paper] ...``.
+
+The loop below reads top to bottom: set-up, then per iteration collect -> advantage -> update -> log ->
+evaluate -> checkpoint. Builders live in :mod:`drone_nav.rl`. A run directory receives ``config.json``
+(resolved), ``metrics.csv`` (one row per iteration), TensorBoard events (if ``tensorboard`` is installed),
+``reward_curve.png`` (per-episode return and its 10-episode moving average, like the paper's Fig. 10) and
+``checkpoints/latest.pt`` / ``checkpoints/best.pt``. ``--resume RUN_DIR`` continues a run exactly: each
+iteration's randomness is derived from (seed, iteration) and every drone restarts at an iteration boundary.
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime
+import json
+import math
+import sys
+import time
+import tomllib
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import torch
+import tyro
+from tqdm import tqdm
+
+from drone_nav import task
+from drone_nav.config import ConfigError, DroneConfig
+from drone_nav.config.env import EnvConfig, RewardConfig
+from drone_nav.config.ppo import PPOConfig
+from drone_nav.config.world import WorldConfig
+from drone_nav.rl import ppo
+from drone_nav.rl.checkpoint import load_checkpoint, save_checkpoint, world_description
+from drone_nav.rl.evaluate import EvalResult, evaluate
+from drone_nav.rl.models import make_actor, make_critic
+from drone_nav.world import default_world, generate, load_world
+from drone_nav.world.layout import World
+
+PRESET_DIR = Path(__file__).resolve().parent.parent / "train"
+"""Where ``--preset NAME`` finds ``NAME.toml``."""
+
+
+@dataclass
+class TrainArgs:
+    """Command line of ``python -m drone_nav.train``; unset overrides keep the preset's value."""
+
+    preset: Literal["fast", "paper"] = "fast"
+    """Preset in train/: 'fast' (quickest wall-clock solve on 2 CPU cores) or 'paper' (Table 2)."""
+    preset_file: Path | None = None
+    """A preset TOML file instead of --preset (sections [ppo], [env]; see train/README.md)."""
+    world_style: str | None = None
+    """Generate the training world in this style (random, corridor, gaps, lattice, cluster, two_clusters)."""
+    world_seed: int = 0
+    """Seed of the generated world (with --world-style)."""
+    world_file: Path | None = None
+    """Train on a world file (.txt/.csv/.json) instead; default: the embedded default world."""
+    obs_mode: Literal["paper", "ranger"] | None = None
+    """Observation: 'paper' 4-D (goal - pos, vel; m, m/s) or 'ranger' (plus range rays)."""
+    total_frames: int | None = None
+    """Training budget, frames (control steps over all drones); also extends a resumed run."""
+    num_envs: int | None = None
+    """Parallel drones; frames per batch and minibatch size scale with it (steps per drone kept)."""
+    seed: int | None = None
+    """Run seed (network init, action noise, start perturbations)."""
+    run_dir: Path | None = None
+    """Output directory (default runs/<timestamp>)."""
+    resume: Path | None = None
+    """Continue the run in this directory from checkpoints/latest.pt (its config wins)."""
+    stop_after: int | None = None
+    """Stop this invocation after this many iterations (resume later with --resume)."""
+    target_success: float | None = None
+    """Stop once the deterministic evaluation success rate reaches this fraction (e.g. 0.95)."""
+    progress: bool = True
+    """Show the tqdm progress bar."""
+
+
+# ---------------------------------------------------------------------------------------------- set-up helpers
+def load_preset(path: Path) -> dict[str, Any]:
+    """Read a preset TOML: optional ``control_period`` (s, checked), ``[ppo]`` and ``[env]`` (+ ``[env.reward]``)."""
+    try:
+        with open(path, "rb") as f:
+            raw = tomllib.load(f)
+    except (OSError, tomllib.TOMLDecodeError) as err:
+        raise ConfigError("preset", str(path), f"cannot read preset: {err}") from err
+    unknown = sorted(set(raw) - {"control_period", "ppo", "env", "description"})
+    if unknown:
+        raise ConfigError("preset", str(path), f"unknown top-level keys {unknown}")
+    period = 1.0 / DroneConfig().controller.velocity_hz
+    if "control_period" in raw and not math.isclose(raw["control_period"], period):
+        raise ConfigError("preset", "control_period", f"{raw['control_period']} s, but the drone's velocity loop "
+                          f"runs every {period} s (ControllerConfig.velocity_hz)")
+    return {"ppo": raw.get("ppo", {}), "env": raw.get("env", {})}
+
+
+def env_config_from_dict(d: dict[str, Any]) -> EnvConfig:
+    """EnvConfig from a (partial) plain dict (nested ``reward``; zone lists become tuples)."""
+    d = dict(d)
+    known = {f.name for f in fields(EnvConfig)}
+    unknown = sorted(set(d) - known)
+    if unknown:
+        raise ConfigError("EnvConfig", unknown[0], f"unknown field (known: {sorted(known)})")
+    if "reward" in d:
+        d["reward"] = RewardConfig(**d["reward"])
+    for k in ("keep_out", "points_of_interest"):
+        if k in d:
+            d[k] = tuple(tuple(z) for z in d[k])
+    return EnvConfig(**d)
+
+
+def make_world(source: dict[str, Any]) -> World:
+    """The training world from its source: {'kind': 'default'|'style'|'file', ...}."""
+    if source["kind"] == "style":
+        return generate(WorldConfig(style=source["style"]), np.random.default_rng(source["seed"]))
+    if source["kind"] == "file":
+        return load_world(source["path"])
+    return default_world()
+
+
+def resolve_config(args: TrainArgs) -> dict[str, Any]:
+    """Preset + command-line overrides -> the resolved run config (plain JSON)."""
+    preset_path = args.preset_file or PRESET_DIR / f"{args.preset}.toml"
+    preset = load_preset(preset_path)
+    ppo_d = PPOConfig.from_dict(preset["ppo"]).to_dict()
+    if args.num_envs is not None:  # keep steps per drone and minibatches per epoch
+        old = PPOConfig.from_dict(ppo_d)
+        ppo_d.update(num_envs=args.num_envs, frames_per_batch=args.num_envs * old.steps_per_env,
+                     minibatch_size=args.num_envs * old.steps_per_env // old.minibatches)
+    if args.total_frames is not None:
+        ppo_d["total_frames"] = args.total_frames
+    if args.seed is not None:
+        ppo_d["seed"] = args.seed
+    env_d = dict(preset["env"])
+    if args.obs_mode is not None:
+        env_d["obs_mode"] = args.obs_mode
+    if args.world_file is not None:
+        source: dict[str, Any] = {"kind": "file", "path": str(args.world_file.resolve())}
+    elif args.world_style is not None:
+        source = {"kind": "style", "style": args.world_style, "seed": args.world_seed}
+    else:
+        source = {"kind": "default"}
+    env_cfg = env_config_from_dict(env_d)
+    return {"preset": str(preset_path), "ppo": PPOConfig.from_dict(ppo_d).to_dict(),
+            "env": json.loads(json.dumps(asdict(env_cfg))), "world_source": source,
+            "control_period": 1.0 / DroneConfig().controller.velocity_hz}
+
+
+METRIC_FIELDS = ["iteration", "frames", "time_s", "fps", "collect_s", "update_s", "episodes", "return_mean",
+                 "success", "collision", "out_of_bounds", "timeout", "loss_objective", "loss_critic",
+                 "loss_entropy", "entropy", "lr", "action_std",
+                 *[f"reward/{k}" for k in task.REWARD_TERMS],
+                 "eval_success", "eval_collision", "eval_timeout", "eval_return", "eval_time_to_goal"]
+
+
+def open_metrics(path: Path, keep_iterations: int) -> tuple[Any, csv.DictWriter]:
+    """metrics.csv for appending, truncated to the first ``keep_iterations`` rows (rows past a checkpoint go)."""
+    rows: list[dict[str, str]] = []
+    if keep_iterations and path.exists():
+        with open(path, newline="") as f:
+            rows = [r for r in csv.DictReader(f) if int(r["iteration"]) < keep_iterations]
+    f = open(path, "w", newline="")  # noqa: SIM115 -- kept open for the whole run
+    writer = csv.DictWriter(f, fieldnames=METRIC_FIELDS)
+    writer.writeheader()
+    writer.writerows(rows)
+    f.flush()
+    return f, writer
+
+
+def make_writer(run_dir: Path) -> Any:
+    """A TensorBoard SummaryWriter, or None when the ``tensorboard`` package is missing."""
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:
+        return None
+    return SummaryWriter(str(run_dir / "tb"))
+
+
+def plot_reward_curve(returns: list[float], path: Path) -> None:
+    """Per-episode return and its 10-episode moving average (Fig. 10 style) to a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    r = np.asarray(returns, dtype=float)
+    if r.size:
+        ax.plot(np.arange(r.size), r, lw=0.5, alpha=0.4, label="episode return")
+        k = min(10, r.size)
+        ax.plot(np.arange(k - 1, r.size), np.convolve(r, np.ones(k) / k, mode="valid"), lw=1.5,
+                label="10-episode average")
+        ax.legend()
+    ax.set_xlabel("episode")
+    ax.set_ylabel("return")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def _mean(x: torch.Tensor) -> float:
+    return float(x.float().mean()) if x.numel() else float("nan")
+
+
+# ---------------------------------------------------------------------------------------------- the training run
+def train(args: TrainArgs) -> dict[str, Any]:
+    """Run (or resume) one training run; returns a summary (frames, time, best and last evaluation)."""
+    # ---- set-up: config, run dir, world, env, networks, PPO pieces
+    ckpt = None
+    if args.resume is not None:
+        run_dir = args.resume
+        ckpt = load_checkpoint(run_dir / "checkpoints" / "latest.pt")
+        config = ckpt["config"]
+        if args.total_frames is not None:
+            config["ppo"]["total_frames"] = args.total_frames
+    else:
+        config = resolve_config(args)
+        run_dir = args.run_dir or Path("runs") / datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    cfg = PPOConfig.from_dict(config["ppo"])
+    env_cfg = env_config_from_dict(config["env"])
+    dt = float(config["control_period"])
+    world = make_world(config["world_source"])
+    (run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
+    (run_dir / "config.json").write_text(json.dumps({**config, "world": world_description(world)}, indent=2))
+
+    torch.set_num_threads(cfg.torch_threads)
+    torch.manual_seed(cfg.seed)
+    env = ppo.make_env(world, cfg.num_envs, env_cfg, cfg.seed, cfg.env_threads)
+    eval_env = ppo.make_env(world, cfg.eval_episodes, env_cfg, cfg.eval_seed, cfg.env_threads)
+    obs_dim = env_cfg.obs_dim
+    actor = make_actor(cfg, obs_dim, env.action_spec)
+    critic = make_critic(cfg, obs_dim)
+    advantage = ppo.make_advantage(cfg, critic)
+    loss_fn = ppo.make_loss(cfg, actor, critic)
+    optimizer = ppo.make_optimizer(cfg, loss_fn)
+    buffer = ppo.make_buffer(cfg)
+    stats = ppo.RunningStats(obs_dim) if cfg.normalize_obs else None
+    start_iter, frames, wall, returns, best_success, solved_s = 0, 0, 0.0, [], -1.0, None
+    if ckpt is not None:
+        actor.load_state_dict(ckpt["actor"])
+        critic.load_state_dict(ckpt["critic"])
+        optimizer.load_state_dict(ckpt["optimizer"])
+        if stats is not None:
+            stats.load_state_dict(ckpt["obs_stats"])
+        start_iter, frames, wall = int(ckpt["iteration"]), int(ckpt["frames"]), float(ckpt["wall_time"])
+        hist = ckpt["history"]
+        returns, best_success = hist["returns"].tolist(), float(hist["best_success"])
+        solved_s = hist.get("solved_s")
+    for e in (env, eval_env):
+        ppo.set_obs_norm(e, stats)
+    seeder = ppo.IterationSeeder(env, cfg.seed, start_iter)
+    collector = ppo.make_collector(env, actor, cfg, seeder)
+    if ckpt is not None:
+        torch.set_rng_state(ckpt["rng"])  # (each iteration reseeds from (seed, iteration) anyway)
+    metrics_file, metrics = open_metrics(run_dir / "metrics.csv", start_iter)
+    writer = make_writer(run_dir)
+    last_eval: EvalResult | None = None
+    bar = tqdm(total=cfg.iterations * cfg.frames_per_batch, initial=frames, unit="frame", unit_scale=True,
+               dynamic_ncols=True, disable=not args.progress)
+    batches = iter(collector)
+    done_here = 0  # iterations run by this invocation
+    last = start_iter
+
+    def state(it: int) -> dict[str, Any]:
+        return {"config": config, "world": world_description(world), "iteration": it, "frames": frames,
+                "wall_time": wall, "actor": actor.state_dict(), "critic": critic.state_dict(),
+                "optimizer": optimizer.state_dict(), "obs_stats": stats.state_dict() if stats else {},
+                "rng": torch.get_rng_state(),
+                "history": {"returns": torch.tensor(returns, dtype=torch.float64), "best_success": best_success,
+                            "solved_s": solved_s}}
+
+    for it in range(start_iter, cfg.iterations):
+        # ---- collect: every drone restarts (reseeded from (seed, it)), steps_per_env steps each
+        t0 = time.perf_counter()
+        data = next(batches)  # (num_envs, steps_per_env)
+        t_collect = time.perf_counter() - t0
+
+        # ---- advantage: GAE (lambda = 1: the paper's rewards-to-go minus V)
+        t1 = time.perf_counter()
+        with torch.no_grad():
+            advantage(data)
+
+        # ---- update: `epochs` passes of minibatches over the batch
+        if cfg.anneal_lr:
+            for g in optimizer.param_groups:
+                g["lr"] = cfg.lr * (1.0 - it / cfg.iterations)
+        buffer.empty()
+        buffer.extend(data.reshape(-1))
+        logs: dict[str, list[float]] = {"loss_objective": [], "loss_critic": [], "loss_entropy": [], "entropy": []}
+        for _ in range(cfg.epochs * cfg.minibatches):
+            out = loss_fn(buffer.sample())
+            loss = out["loss_objective"] + out["loss_critic"]
+            if "loss_entropy" in out.keys():  # noqa: SIM118 -- TensorDict membership
+                loss = loss + out["loss_entropy"]
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            if math.isfinite(cfg.max_grad_norm):
+                torch.nn.utils.clip_grad_norm_(loss_fn.parameters(), cfg.max_grad_norm)
+            optimizer.step()
+            for k in logs:
+                if k in out.keys():  # noqa: SIM118
+                    logs[k].append(float(out[k].detach()))
+        if stats is not None:  # running observation statistics, frozen during the next collection
+            norm = ppo.obs_norm(env)
+            stats.update(data["observation"].double() * norm.scale.double() + norm.loc.double())
+            for e in (env, eval_env):
+                ppo.set_obs_norm(e, stats)
+        t_update = time.perf_counter() - t1
+        frames += cfg.frames_per_batch
+        wall += t_collect + t_update
+
+        # ---- log: finished episodes of this batch (in order of completion), reward terms, losses
+        flat = ppo.flat_time_major(data)
+        done = flat["next", "done"].reshape(-1)
+        ep_ret = flat["next", "episode_reward"].reshape(-1)[done]
+        ep_out = flat["next", "outcome"].reshape(-1)[done]
+        returns.extend(ep_ret.tolist())
+        row: dict[str, Any] = {
+            "iteration": it, "frames": frames, "time_s": round(wall, 3),
+            "fps": round(cfg.frames_per_batch / (t_collect + t_update), 1), "collect_s": round(t_collect, 3),
+            "update_s": round(t_update, 3), "episodes": int(done.sum()), "return_mean": _mean(ep_ret),
+            "success": _mean(ep_out == task.ARRIVED), "collision": _mean(ep_out == task.COLLISION),
+            "out_of_bounds": _mean(ep_out == task.OUT_OF_BOUNDS), "timeout": _mean(ep_out == task.TIMEOUT),
+            **{k: (float(np.mean(v)) if v else float("nan")) for k, v in logs.items()},
+            "lr": optimizer.param_groups[0]["lr"], "action_std": float(data["scale"].mean()),
+            **{f"reward/{k}": _mean(flat["next", "reward_terms", k]) for k in task.REWARD_TERMS},
+        }
+
+        # ---- evaluate: deterministic policy, eval_episodes fixed start perturbations
+        final = it == cfg.iterations - 1 or (args.stop_after is not None and done_here + 1 >= args.stop_after)
+        ev = None
+        if final or (cfg.eval_every and (it + 1) % cfg.eval_every == 0):
+            ev = last_eval = evaluate(eval_env, actor, dt, seed=cfg.eval_seed)
+            row.update(eval_success=ev.success, eval_collision=ev.collision, eval_timeout=ev.timeout,
+                       eval_return=ev.mean_return, eval_time_to_goal=ev.mean_time_to_goal)
+            if args.target_success is not None and solved_s is None and ev.success >= args.target_success:
+                solved_s = wall
+        metrics.writerow(row)
+        metrics_file.flush()
+        if writer is not None:
+            for k, v in row.items():
+                if k != "iteration" and isinstance(v, (int, float)) and math.isfinite(v):
+                    writer.add_scalar(k if "/" in k else f"train/{k}", v, frames)
+        bar.update(cfg.frames_per_batch)
+        bar.set_postfix(ret=f"{row['return_mean']:.2f}", succ=f"{row['success']:.2f}",
+                        coll=f"{row['collision']:.2f}", eval=f"{ev.success:.2f}" if ev else "-", refresh=False)
+
+        # ---- checkpoint: latest every iteration (atomic), best on a new best evaluation success
+        last = it + 1
+        if ev is not None and ev.success > best_success:
+            best_success = ev.success
+            save_checkpoint(run_dir / "checkpoints" / "best.pt", state(last))
+        save_checkpoint(run_dir / "checkpoints" / "latest.pt", state(last))
+        if ev is not None:
+            plot_reward_curve(returns, run_dir / "reward_curve.png")
+        done_here = it + 1 - start_iter
+        if (args.stop_after is not None and done_here >= args.stop_after) or (
+                args.target_success is not None and solved_s is not None):
+            break
+
+    bar.close()
+    collector.shutdown()
+    metrics_file.close()
+    if writer is not None:
+        writer.close()
+    plot_reward_curve(returns, run_dir / "reward_curve.png")
+    return {"run_dir": str(run_dir), "iterations": last, "frames": frames, "time_s": wall,
+            "fps": frames / wall if wall else float("nan"), "best_success": best_success, "solved_s": solved_s,
+            "last_eval": last_eval.to_dict() if last_eval else None}
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    """CLI entry point (``argv`` defaults to ``sys.argv[1:]``); returns the run summary."""
+    args = tyro.cli(TrainArgs, args=sys.argv[1:] if argv is None else argv,
+                    description=__doc__.splitlines()[0])
+    summary = train(args)
+    print(json.dumps(summary, indent=2))
+    return summary
+
+
+if __name__ == "__main__":
+    main()

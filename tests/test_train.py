@@ -1,0 +1,132 @@
+"""The training CLI end to end on tiny budgets: outputs, exact resume, checkpoint safety, presets."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import re
+from pathlib import Path
+
+import pytest
+import torch
+
+from drone_nav.config import ConfigError
+from drone_nav.config.ppo import PPOConfig
+from drone_nav.rl.checkpoint import CheckpointError, load_checkpoint
+from drone_nav.train import PRESET_DIR, TrainArgs, main, resolve_config
+
+TINY = """
+control_period = 0.02
+[env]
+max_episode_steps = 40
+[ppo]
+num_envs = 4
+frames_per_batch = 160
+minibatch_size = 80
+epochs = 2
+total_frames = 320
+eval_every = 1
+eval_episodes = 4
+"""
+TIMING = {"time_s", "fps", "collect_s", "update_s"}
+
+
+@pytest.fixture
+def tiny(tmp_path: Path) -> Path:
+    p = tmp_path / "tiny.toml"
+    p.write_text(TINY)
+    return p
+
+
+def _rows(run: Path) -> list[dict[str, str]]:
+    with open(run / "metrics.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_smoke_run_writes_outputs(tiny: Path, tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    summary = main(["--preset-file", str(tiny), "--run-dir", str(run), "--no-progress"])
+    assert summary["iterations"] == 2 and summary["frames"] == 320
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["ppo"]["num_envs"] == 4 and cfg["env"]["max_episode_steps"] == 40
+    assert cfg["world"]["name"] == "default" and len(cfg["world"]["cylinders"]) == 34
+    rows = _rows(run)
+    assert [int(r["iteration"]) for r in rows] == [0, 1]
+    assert int(rows[-1]["frames"]) == 320 and {"reward/progress", "eval_success", "loss_critic"} <= set(rows[0])
+    assert (run / "reward_curve.png").stat().st_size > 0
+    ck = load_checkpoint(run / "checkpoints" / "latest.pt")
+    assert ck["iteration"] == 2 and ck["frames"] == 320 and ck["config"]["ppo"]["frames_per_batch"] == 160
+    assert (run / "checkpoints" / "best.pt").exists()
+
+
+def test_resume_is_exact(tiny: Path, tmp_path: Path) -> None:
+    straight, split = tmp_path / "straight", tmp_path / "split"
+    main(["--preset-file", str(tiny), "--run-dir", str(straight), "--no-progress"])
+    main(["--preset-file", str(tiny), "--run-dir", str(split), "--no-progress", "--stop-after", "1"])
+    assert load_checkpoint(split / "checkpoints" / "latest.pt")["iteration"] == 1
+    main(["--resume", str(split), "--no-progress"])
+    a = load_checkpoint(straight / "checkpoints" / "latest.pt")
+    b = load_checkpoint(split / "checkpoints" / "latest.pt")
+    assert a["frames"] == b["frames"] == 320
+    for part in ("actor", "critic"):
+        for k, v in a[part].items():
+            assert torch.equal(v, b[part][k]), f"{part}.{k} differs after resume"
+    assert torch.equal(a["history"]["returns"], b["history"]["returns"])
+    ra, rb = _rows(straight), _rows(split)
+    assert len(ra) == len(rb) == 2
+    for x, y in zip(ra, rb, strict=True):
+        assert {k: v for k, v in x.items() if k not in TIMING} == {k: v for k, v in y.items() if k not in TIMING}
+
+
+def test_corrupt_checkpoint_is_refused(tiny: Path, tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    main(["--preset-file", str(tiny), "--run-dir", str(run), "--no-progress", "--total-frames", "160"])
+    latest = run / "checkpoints" / "latest.pt"
+    data = latest.read_bytes()
+    latest.write_bytes(data[: len(data) // 2])
+    with pytest.raises(CheckpointError, match=re.escape("latest.pt")):
+        load_checkpoint(latest)
+    with pytest.raises(CheckpointError, match=re.escape("latest.pt")):
+        main(["--resume", str(run), "--no-progress"])
+    garbage = tmp_path / "garbage.pt"
+    garbage.write_bytes(b"not a checkpoint at all")
+    with pytest.raises(CheckpointError, match=re.escape("garbage.pt")):
+        load_checkpoint(garbage)
+    with pytest.raises(CheckpointError, match=re.escape("missing.pt")):
+        load_checkpoint(tmp_path / "missing.pt")
+
+
+def test_paper_preset_is_table_2() -> None:
+    cfg = resolve_config(TrainArgs(preset="paper"))
+    p = PPOConfig.from_dict(cfg["ppo"])
+    assert math.isclose(cfg["control_period"], 0.02)
+    assert cfg["env"]["max_episode_steps"] == 400
+    assert cfg["env"]["obs_mode"] == "paper"  # 4-D state
+    assert p.total_frames == 200_000_000 and p.frames_per_batch == 2048 and p.epochs == 10
+    assert p.minibatch_size == 2048  # one full-batch update each of the 10 times
+    assert p.lr == 3e-4 and p.clip_epsilon == 0.2 and p.gamma == 0.99
+    assert p.hidden == (64, 64) and p.activation == "relu"
+    assert not p.learned_std and math.isclose(p.init_std**2, 0.5)  # covariance element 0.5
+    assert p.advantage == "paper" and p.lmbda == 1.0
+    assert p.entropy_coef == 0.0 and math.isinf(p.max_grad_norm)
+
+
+def test_fast_preset_is_default_and_valid() -> None:
+    cfg = resolve_config(TrainArgs())
+    assert cfg["preset"] == str(PRESET_DIR / "fast.toml")
+    p = PPOConfig.from_dict(cfg["ppo"])
+    assert p.steps_per_env >= cfg["env"]["max_episode_steps"]
+
+
+def test_num_envs_override_keeps_steps_per_env() -> None:
+    base = PPOConfig.from_dict(resolve_config(TrainArgs())["ppo"])
+    p = PPOConfig.from_dict(resolve_config(TrainArgs(num_envs=8))["ppo"])
+    assert p.num_envs == 8 and p.steps_per_env == base.steps_per_env and p.minibatches == base.minibatches
+
+
+@pytest.mark.parametrize(("field", "value"), [("frames_per_batch", 100), ("minibatch_size", 7), ("advantage", "td"),
+                                              ("gamma", 1.5), ("max_grad_norm", 0.0), ("hidden", ())])
+def test_ppo_config_rejects_bad_values(field: str, value: object) -> None:
+    with pytest.raises(ConfigError, match=field):
+        PPOConfig.from_dict({"num_envs": 64, field: value} if field != "frames_per_batch" else {field: value})
