@@ -15,7 +15,6 @@ from drone_nav.config.baseline import BaselineConfig
 from drone_nav.world.layout import World
 from drone_nav.world.solvable import smoothed_shortest_path
 
-
 MIN_APPROACH_SPEED = 0.3
 """Speed floor of the approach law near the goal, m/s (so the drone always reaches the goal radius)."""
 
@@ -69,7 +68,7 @@ class BaselinePilot:
         for i in np.asarray(ids).ravel():
             self.paths[int(i)] = plan(core.worlds[i], core.sim.pos[i, :2].copy(), self.cfg)  # type: ignore[attr-defined]
 
-    def __call__(self, core: object, obs: np.ndarray) -> np.ndarray:  # noqa: ARG002
+    def __call__(self, core: object, obs: np.ndarray) -> np.ndarray:
         """Actions (N, 2) for the current states."""
         pos = core.sim.pos[:, :2]  # type: ignore[attr-defined]
         scale = core.env_cfg.max_command_speed  # type: ignore[attr-defined]

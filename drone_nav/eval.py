@@ -55,13 +55,13 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     return args
 
 
-def _worlds(args: argparse.Namespace, fallback: Any) -> list[Any]:  # noqa: ANN401
-    import numpy as np  # noqa: PLC0415
+def _worlds(args: argparse.Namespace, fallback: Any) -> list[Any]:
+    import numpy as np
 
-    from drone_nav.config.world import WorldConfig  # noqa: PLC0415
-    from drone_nav.world import generate, load_world  # noqa: PLC0415
+    from drone_nav.config.world import WorldConfig
+    from drone_nav.world import generate, load_world
 
-    def styled(style: str, seed: int) -> Any:  # noqa: ANN401
+    def styled(style: str, seed: int) -> Any:
         w = generate(WorldConfig(style=style), np.random.default_rng(seed))
         return w.replace(name=f"{style}:{seed}")
 
@@ -118,21 +118,21 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     os.environ.setdefault("MUJOCO_GL", "egl")
     if os.environ["MUJOCO_GL"] in ("egl", "osmesa"):
         os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
-    import dataclasses  # noqa: PLC0415
+    import dataclasses
 
-    from drone_nav.baseline import BaselinePilot  # noqa: PLC0415
-    from drone_nav.config.baseline import BaselineConfig  # noqa: PLC0415
-    from drone_nav.config.env import EnvConfig  # noqa: PLC0415
-    from drone_nav.envs.core import NavCore  # noqa: PLC0415
-    from drone_nav.flights import fly, summarize  # noqa: PLC0415
-    from drone_nav.world import default_world  # noqa: PLC0415
+    from drone_nav.baseline import BaselinePilot
+    from drone_nav.config.baseline import BaselineConfig
+    from drone_nav.config.env import EnvConfig
+    from drone_nav.envs.core import NavCore
+    from drone_nav.flights import fly, summarize
+    from drone_nav.world import default_world
 
     pilots: dict[str, Any] = {}
     env_cfg = EnvConfig()
     fallback = default_world()
     meta: dict[str, Any] = {}
     if args.checkpoint is not None:
-        from drone_nav.rl.policy import PolicyPilot  # noqa: PLC0415
+        from drone_nav.rl.policy import PolicyPilot
 
         policy = PolicyPilot.from_checkpoint(args.checkpoint)
         pilots["policy"] = policy
@@ -150,7 +150,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         changes["max_episode_steps"] = args.max_steps
     env_cfg = dataclasses.replace(env_cfg, **changes)
     worlds = _worlds(args, fallback)
-    from drone_nav.config import AirframeConfig  # noqa: PLC0415
+    from drone_nav.config import AirframeConfig
 
     footprint = AirframeConfig().footprint_radius  # frame + rotors, m
     doc: dict[str, Any] = {"schema": SCHEMA, "meta": {**meta, "episodes_per_world": args.episodes, "seed": args.seed,
@@ -173,17 +173,17 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     doc["overall"] = doc["pilots"][primary]["overall"]
     doc["worlds"] = doc["pilots"][primary]["worlds"]
     if args.json is not None:
-        from drone_nav.world.files import atomic_write  # noqa: PLC0415
+        from drone_nav.world.files import atomic_write
 
         atomic_write(args.json, json.dumps(doc, indent=2).encode())
         print(f"metrics: {args.json}")
     if args.plot is not None:
-        from drone_nav.render import plot_flights  # noqa: PLC0415
+        from drone_nav.render import plot_flights
 
         plot_flights(first_flights, args.plot)
         print(f"plot: {args.plot}")
     if args.video is not None:
-        from drone_nav.render import render_frames, write_video  # noqa: PLC0415
+        from drone_nav.render import render_frames, write_video
 
         frames = render_frames(first_flights[primary], 0, *args.video_size)
         write_video(frames, args.video)

@@ -36,7 +36,7 @@ def render_frames(flights: Flights, episode: int = 0, width: int = 640, height: 
     frames = []
     steps = range(n)
     if progress:
-        from tqdm import tqdm  # noqa: PLC0415
+        from tqdm import tqdm
 
         steps = tqdm(steps, desc="rendering", unit="frame")
     try:
@@ -58,7 +58,7 @@ def render_frames(flights: Flights, episode: int = 0, width: int = 640, height: 
 
 def write_video(frames: Sequence[np.ndarray], path: str | Path, fps: int = 50) -> Path:
     """Encode frames to ``path`` (mp4 via imageio-ffmpeg), written to a temp file then moved into place."""
-    import imageio.v2 as imageio  # noqa: PLC0415
+    import imageio.v2 as imageio
 
     path = Path(path)
     tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
@@ -74,10 +74,10 @@ def plot_flights(groups: dict[str, Flights], path: str | Path, episode_limit: in
 
     ``groups`` maps a label (e.g. 'policy', 'baseline') to its flights (same world expected).
     """
-    import matplotlib  # noqa: PLC0415
+    import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # noqa: PLC0415
+    import matplotlib.pyplot as plt
 
     fig, (ax, axv) = plt.subplots(1, 2, figsize=(13, 5.5), gridspec_kw={"width_ratios": [1, 1.3]})
     first = next(iter(groups.values()))

@@ -148,7 +148,7 @@ def qmul(aw: float, ax: float, ay: float, az: float,
 
 
 @register_jitable
-def attitude_loop(cp, s, qw: float, qx: float, qy: float, qz: float) -> None:  # noqa: ANN001
+def attitude_loop(cp, s, qw: float, qx: float, qy: float, qz: float) -> None:
     """250 Hz: attitude error -> body-rate setpoints (rad/s), P control with tilt priority.
 
     The setpoint q_d (roll_sp, pitch_sp, yaw_sp; ZYX) is split as in PX4: first the shortest rotation
@@ -180,7 +180,7 @@ def attitude_loop(cp, s, qw: float, qx: float, qy: float, qz: float) -> None:  #
     rw, cx, cyy, cz = rw / n, cx / n, cyy / n, cz / n
     # Reduced setpoint (tilt only) and the remaining heading rotation about body z.
     aw, ax, ay, az = qmul(rw, cx, cyy, cz, qw, qx, qy, qz)
-    mw, mx, my, mz = qmul(aw, -ax, -ay, -az, dw, dx, dy, dz)
+    mw, _, _, mz = qmul(aw, -ax, -ay, -az, dw, dx, dy, dz)  # x, y ~ 0: a rotation about body z
     if mw < 0.0:
         mw, mz = -mw, -mz
     yaw_w = _clip(cp[L.C_KP_ATT_Y] / max(cp[L.C_KP_ATT_RP], 1e-9), 0.0, 1.0)

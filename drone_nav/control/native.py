@@ -179,9 +179,9 @@ def _cache_dir() -> str:
     Numba's own cache only watches the file of the decorated function, not the controller modules it
     inlines, so an edit to ``cascade.py`` would otherwise run stale machine code.
     """
-    import hashlib  # noqa: PLC0415
-    import os  # noqa: PLC0415
-    from pathlib import Path  # noqa: PLC0415
+    import hashlib
+    import os
+    from pathlib import Path
 
     here = Path(__file__).resolve().parent
     h = hashlib.sha256()
@@ -192,7 +192,7 @@ def _cache_dir() -> str:
     return str(root / "numba" / h.hexdigest()[:16])
 
 
-def _compile(fn: Any) -> Any:  # noqa: ANN401
+def _compile(fn: Any) -> Any:
     """``numba.cfunc`` of the dispatcher, cached on disk under :func:`_cache_dir` when writable."""
     sig = types.void(types.voidptr, types.voidptr)
     previous = numba.config.CACHE_DIR

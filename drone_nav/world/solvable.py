@@ -369,7 +369,7 @@ def is_solvable(world: World, drone_radius: float = DEFAULT_DRONE_RADIUS,
     gy, gx = grid.cell_of(world.goal[:2])
     if not (free[sy, sx] and free[gy, gx]):
         return False
-    from scipy import ndimage  # noqa: PLC0415
+    from scipy import ndimage
 
     labels, _ = ndimage.label(free)
     return bool(labels[sy, sx] == labels[gy, gx])

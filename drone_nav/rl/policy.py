@@ -1,0 +1,120 @@
+"""A trained policy outside training: load a checkpoint, act deterministically, export for onboard use.
+
+:class:`PolicyPilot` flies a checkpoint in :func:`drone_nav.flights.fly` (the eval CLI) with TorchRL's
+deterministic exploration (the mean action; the critic and optimiser are not loaded).
+:class:`DeterministicPolicy` is the same map as one plain ``nn.Module`` with the observation
+normalisation folded in, ``obs (B, obs_dim) float32 -> action (B, 2) in [-1, 1]``, which
+:func:`export_onnx` and :func:`export_torchscript` write out.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+from torch import nn
+from torchrl.data import Bounded
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from drone_nav.config.env import EnvConfig
+from drone_nav.config.ppo import PPOConfig
+from drone_nav.rl.checkpoint import load_checkpoint, world_from_description
+from drone_nav.rl.models import ACTION_DIM, make_actor
+from drone_nav.rl.ppo import RunningStats
+from drone_nav.world.layout import World
+
+
+class DeterministicPolicy(nn.Module):
+    """``action = squash(mlp((obs - loc) / scale))``: the actor's mean action, normalisation folded in.
+
+    ``squash`` is a clamp to [-1, 1] for a Normal policy (what the env does to actions) and tanh for a
+    TanhNormal one.
+    """
+
+    def __init__(self, mlp: nn.Module, loc: torch.Tensor, scale: torch.Tensor, tanh: bool) -> None:
+        super().__init__()
+        self.mlp = mlp
+        self.register_buffer("loc", loc.detach().clone().float())
+        self.register_buffer("scale", scale.detach().clone().float())
+        self.tanh = tanh
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """obs (B, obs_dim) float32 -> action (B, 2)."""
+        mean = self.mlp((obs - self.loc) / self.scale)
+        return torch.tanh(mean) if self.tanh else torch.clamp(mean, -1.0, 1.0)
+
+
+class PolicyPilot:
+    """A checkpoint's actor flying N drones deterministically (see :class:`drone_nav.flights.Pilot`)."""
+
+    def __init__(self, state: dict[str, Any], source: str = "<memory>") -> None:
+        config = state["config"]
+        self.source = source
+        self.ppo_cfg = PPOConfig.from_dict(config["ppo"])
+        from drone_nav.train import env_config_from_dict
+
+        self.env_cfg: EnvConfig = env_config_from_dict(config["env"])
+        self.world: World = world_from_description(state["world"])
+        d = self.env_cfg.obs_dim
+        spec = Bounded(low=-1.0, high=1.0, shape=(ACTION_DIM,), dtype=torch.float32)
+        self.actor = make_actor(self.ppo_cfg, d, spec)
+        self.actor.load_state_dict(state["actor"])
+        self.actor.eval()
+        if self.ppo_cfg.normalize_obs and state.get("obs_stats"):
+            stats = RunningStats(d)
+            stats.load_state_dict(state["obs_stats"])
+            self.loc, self.scale = stats.loc_scale()
+        else:
+            self.loc, self.scale = torch.zeros(d), torch.ones(d)
+
+    @classmethod
+    def from_checkpoint(cls, path: str | os.PathLike[str]) -> PolicyPilot:
+        """Load ``path`` safely (raises :class:`~drone_nav.rl.checkpoint.CheckpointError` naming it)."""
+        return cls(load_checkpoint(path), str(path))
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Deterministic actions (N, 2), clipped to [-1, 1], for raw observations (N, obs_dim)."""
+        x = (torch.as_tensor(obs, dtype=torch.float32) - self.loc) / self.scale
+        td = TensorDict({"observation": x}, batch_size=[x.shape[0]])
+        with set_exploration_type(ExplorationType.DETERMINISTIC):
+            a = self.actor(td)["action"]
+        return np.clip(a.numpy().astype(np.float64), -1.0, 1.0)
+
+    def reset(self, core: object, ids: np.ndarray) -> None:
+        """Stateless policy: nothing to do."""
+
+    def __call__(self, core: object, obs: np.ndarray) -> np.ndarray:
+        """Actions for :func:`drone_nav.flights.fly`."""
+        return self.act(obs)
+
+    def deterministic_module(self) -> DeterministicPolicy:
+        """The mean-action map as one module (normalisation folded in), for export."""
+        mlp = self.actor[0].module[0]
+        return DeterministicPolicy(mlp, self.loc, self.scale, self.ppo_cfg.distribution == "tanh_normal").eval()
+
+
+def export_onnx(pilot: PolicyPilot, path: str | os.PathLike[str]) -> Path:
+    """Write the deterministic policy as ONNX (input "observation" (B, obs_dim), output "action" (B, 2))."""
+    path = Path(path)
+    module = pilot.deterministic_module()
+    dummy = torch.zeros(1, pilot.env_cfg.obs_dim)
+    tmp = path.with_name(f".{path.name}.tmp")
+    torch.onnx.export(module, (dummy,), str(tmp), input_names=["observation"], output_names=["action"],
+                      dynamic_axes={"observation": {0: "batch"}, "action": {0: "batch"}}, dynamo=False)
+    tmp.replace(path)
+    return path
+
+
+def export_torchscript(pilot: PolicyPilot, path: str | os.PathLike[str]) -> Path:
+    """Write the deterministic policy as a TorchScript module (``torch.jit.load(path)(obs)``)."""
+    path = Path(path)
+    scripted = torch.jit.trace(pilot.deterministic_module(), torch.zeros(1, pilot.env_cfg.obs_dim))
+    tmp = path.with_name(f".{path.name}.tmp")
+    scripted.save(str(tmp))
+    tmp.replace(path)
+    return path

@@ -1,0 +1,125 @@
+"""Evaluation CLI, the classical baseline, policy export and video, end to end on tiny budgets."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from drone_nav.baseline import BaselinePilot, carrot
+from drone_nav.config.baseline import BaselineConfig
+from drone_nav.envs.core import NavCore
+from drone_nav.eval import main as eval_main
+from drone_nav.flights import fly, summarize
+from drone_nav.rl.checkpoint import CheckpointError
+from drone_nav.rl.policy import PolicyPilot, export_onnx, export_torchscript
+from drone_nav.train import main as train_main
+from drone_nav.world import default_world
+
+TINY = """
+control_period = 0.02
+[env]
+max_episode_steps = 40
+[ppo]
+num_envs = 4
+frames_per_batch = 160
+minibatch_size = 80
+epochs = 1
+total_frames = 160
+eval_every = 1
+eval_episodes = 2
+"""
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    d = tmp_path_factory.mktemp("run")
+    (d / "tiny.toml").write_text(TINY)
+    train_main(["--preset-file", str(d / "tiny.toml"), "--run-dir", str(d / "run"), "--no-progress"])
+    return d / "run" / "checkpoints" / "latest.pt"
+
+
+def test_carrot_walks_along_the_path() -> None:
+    path = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 4.0]])
+    c, remaining = carrot(path, np.array([1.0, 0.2]), 1.0)
+    np.testing.assert_allclose(c, [2.0, 0.0])
+    assert remaining == pytest.approx(7.0)
+    c, _ = carrot(path, np.array([3.8, 0.0]), 1.0)
+    np.testing.assert_allclose(c, [4.0, 0.8], atol=1e-12)
+
+
+def test_baseline_reaches_the_goal_at_its_speed_limit() -> None:
+    core = NavCore(default_world(), 10, seed=3)
+    f = fly(core, BaselinePilot(BaselineConfig(speed=3.0)))
+    s = summarize(f, "default", 0.3555)
+    assert s["success_rate"] == 1.0 and s["collision_rate"] == 0.0
+    assert 2.8 < s["max_speed_mps"] < 3.3  # the honest limit holds (small overshoot of the velocity loop)
+    assert s["min_clearance_m"] > 0.1
+    # 14.1 m at <= 3 m/s: no faster than the straight line allows.
+    assert s["mean_time_to_goal_s"] > 14.1 / 3.2
+
+
+def test_eval_cli_policy_and_baseline_side_by_side(checkpoint: Path, tmp_path: Path) -> None:
+    out, png = tmp_path / "m.json", tmp_path / "fig.png"
+    doc = eval_main(["--checkpoint", str(checkpoint), "--baseline", "pid", "--episodes", "3",
+                     "--suite", "random:0,lattice:1", "--max-steps", "400", "--json", str(out), "--plot", str(png)])
+    on_disk = json.loads(out.read_text())
+    assert on_disk["schema"] == "drone_nav.eval/1" == doc["schema"]
+    assert set(on_disk["pilots"]) == {"policy", "baseline"}
+    assert on_disk["worlds"] == on_disk["pilots"]["policy"]["worlds"]
+    for pilot in on_disk["pilots"].values():
+        assert [w["name"] for w in pilot["worlds"]] == ["random:0", "lattice:1"]
+        for w in pilot["worlds"]:
+            assert w["episodes"] == 3
+            rates = [w["success_rate"], w["collision_rate"], w["timeout_rate"]]
+            assert all(0.0 <= r <= 1.0 for r in rates) and sum(rates) == pytest.approx(1.0)
+            assert w["max_speed_mps"] >= w["mean_speed_mps"] >= 0.0
+        assert pilot["overall"]["episodes"] == 6
+    assert on_disk["pilots"]["baseline"]["overall"]["success_rate"] == 1.0
+    assert png.stat().st_size > 10_000
+
+
+def test_eval_plain_text_layout(tmp_path: Path) -> None:
+    layout = tmp_path / "map.txt"
+    layout.write_text("# two posts off the diagonal\n4, 6\n6.5, 4.5, 0.4\n")
+    doc = eval_main(["--baseline", "pid", "--layout", str(layout), "--episodes", "2"])
+    (w,) = doc["worlds"]
+    assert w["success_rate"] == 1.0 and w["mean_path_length_m"] == pytest.approx(14.14, abs=0.6)
+
+
+def test_corrupt_checkpoint_is_refused(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match=r"bad\.pt"):
+        eval_main(["--checkpoint", str(bad), "--episodes", "1"])
+
+
+def test_exports_reproduce_the_actor(checkpoint: Path, tmp_path: Path) -> None:
+    pilot = PolicyPilot.from_checkpoint(checkpoint)
+    obs = np.random.default_rng(0).normal(0.0, 5.0, (512, pilot.env_cfg.obs_dim)).astype(np.float32)
+    ref = pilot.act(obs)
+    ts = torch.jit.load(str(export_torchscript(pilot, tmp_path / "policy.ts")))
+    with torch.no_grad():
+        np.testing.assert_allclose(ts(torch.as_tensor(obs)).numpy(), ref, atol=1e-5)
+    ort = pytest.importorskip("onnxruntime")
+    sess = ort.InferenceSession(str(export_onnx(pilot, tmp_path / "policy.onnx")))
+    np.testing.assert_allclose(sess.run(None, {"observation": obs})[0], ref, atol=1e-5)
+
+
+@pytest.mark.render
+def test_video_of_a_flight(tmp_path: Path) -> None:
+    import mujoco
+
+    from drone_nav.render import render_frames, write_video
+
+    f = fly(NavCore(default_world(), 1, seed=0), BaselinePilot())
+    try:
+        frames = render_frames(f, 0, 96, 64, progress=False, max_frames=6)
+    except (mujoco.FatalError, RuntimeError, OSError) as e:
+        pytest.skip(f"no offscreen GL: {e}")
+    assert len(frames) == 6 and frames[0].shape == (64, 192, 3)
+    out = write_video(frames, tmp_path / "flight.mp4")
+    assert out.stat().st_size > 1000 and not list(tmp_path.glob(".*tmp*"))
