@@ -95,7 +95,8 @@ def _overall(rows: list[dict[str, Any]]) -> dict[str, Any]:
             "collision_rate": wavg("collision_rate"), "timeout_rate": wavg("timeout_rate"),
             "mean_time_to_goal_s": wavg("mean_time_to_goal_s"), "max_speed_mps": max(r["max_speed_mps"] for r in rows),
             "mean_speed_mps": wavg("mean_speed_mps"), "mean_path_length_m": wavg("mean_path_length_m"),
-            "mean_energy_proxy": wavg("mean_energy_proxy"), "min_clearance_m": min(r["min_clearance_m"] for r in rows)}
+            "mean_energy_proxy": wavg("mean_energy_proxy"), "min_clearance_m": min(r["min_clearance_m"] for r in rows),
+            "time_over_bound": wavg("time_over_bound")}
 
 
 def _table(label: str, rows: list[dict[str, Any]], overall: dict[str, Any]) -> str:
@@ -125,7 +126,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     from drone_nav.config.env import EnvConfig
     from drone_nav.envs.core import NavCore
     from drone_nav.flights import fly, summarize
-    from drone_nav.world import default_world
+    from drone_nav.world import default_world, path_length_lower_bound
 
     pilots: dict[str, Any] = {}
     env_cfg = EnvConfig()
@@ -163,6 +164,11 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             core = NavCore(world, args.episodes, env_cfg=env_cfg, seed=args.seed)
             flights = fly(core, pilot)
             row = summarize(flights, world.name, footprint)
+            # Minimum-time bound: shortest collision-free path for the footprint / Max_speed (Eq. 16).
+            length = path_length_lower_bound(world.replace(start=flights.pos[0, 0].copy()), footprint)
+            row["min_time_bound_s"] = None if length is None else length / env_cfg.speed_limit
+            row["time_over_bound"] = (row["mean_time_to_goal_s"] / row["min_time_bound_s"]
+                                      if row["mean_time_to_goal_s"] and row["min_time_bound_s"] else None)
             rows.append(row)
             if wi == 0:
                 first_flights[label] = flights

@@ -30,7 +30,8 @@ from drone_nav import task
 from drone_nav.config import ConfigError, DroneConfig
 from drone_nav.config.env import EnvConfig, RewardConfig
 from drone_nav.config.ppo import PPOConfig
-from drone_nav.config.world import WorldConfig
+from drone_nav.config.world import WORLD_STYLES, WorldConfig
+from drone_nav.envs.core import MixedWorlds
 from drone_nav.rl import ppo
 from drone_nav.rl.checkpoint import load_checkpoint, save_checkpoint, world_description
 from drone_nav.rl.evaluate import EvalResult, evaluate
@@ -84,14 +85,14 @@ def load_preset(path: Path) -> dict[str, Any]:
             raw = tomllib.load(f)
     except (OSError, tomllib.TOMLDecodeError) as err:
         raise ConfigError("preset", str(path), f"cannot read preset: {err}") from err
-    unknown = sorted(set(raw) - {"control_period", "ppo", "env", "description"})
+    unknown = sorted(set(raw) - {"control_period", "ppo", "env", "world", "description"})
     if unknown:
         raise ConfigError("preset", str(path), f"unknown top-level keys {unknown}")
     period = 1.0 / DroneConfig().controller.velocity_hz
     if "control_period" in raw and not math.isclose(raw["control_period"], period):
         raise ConfigError("preset", "control_period", f"{raw['control_period']} s, but the drone's velocity loop "
                           f"runs every {period} s (ControllerConfig.velocity_hz)")
-    return {"ppo": raw.get("ppo", {}), "env": raw.get("env", {})}
+    return {"ppo": raw.get("ppo", {}), "env": raw.get("env", {}), "world": raw.get("world")}
 
 
 def env_config_from_dict(d: dict[str, Any]) -> EnvConfig:
@@ -109,8 +110,22 @@ def env_config_from_dict(d: dict[str, Any]) -> EnvConfig:
     return EnvConfig(**d)
 
 
-def make_world(source: dict[str, Any]) -> World:
-    """The training world from its source: {'kind': 'default'|'style'|'file', ...}."""
+def make_world(source: dict[str, Any]) -> World | MixedWorlds:
+    """The training world(s) from the source: {'kind': 'default'|'style'|'file'|'mixed', ...}.
+
+    'mixed' (a preset's ``[world]`` table: ``styles``, ``count_min``, ``count_max`` and any
+    ``WorldConfig`` field) gives a new world of a random style and density every episode.
+    """
+    if source["kind"] == "mixed":
+        own = ("kind", "styles", "count_min", "count_max", "random_endpoints", "min_distance", "max_distance")
+        extra = {k: v for k, v in source.items() if k not in own}
+        for k in ("bounds", "obstacle_region", "start", "goal"):
+            if k in extra:
+                extra[k] = tuple(extra[k])
+        return MixedWorlds(WorldConfig(**extra), tuple(source.get("styles", WORLD_STYLES)),
+                           int(source.get("count_min", 0)), int(source.get("count_max", WorldConfig().count)),
+                           bool(source.get("random_endpoints", False)), float(source.get("min_distance", 8.0)),
+                           float(source.get("max_distance", 14.0)))
     if source["kind"] == "style":
         return generate(WorldConfig(style=source["style"]), np.random.default_rng(source["seed"]))
     if source["kind"] == "file":
@@ -138,6 +153,8 @@ def resolve_config(args: TrainArgs) -> dict[str, Any]:
         source: dict[str, Any] = {"kind": "file", "path": str(args.world_file.resolve())}
     elif args.world_style is not None:
         source = {"kind": "style", "style": args.world_style, "seed": args.world_seed}
+    elif preset.get("world") is not None:
+        source = {"kind": "mixed", **preset["world"]}
     else:
         source = {"kind": "default"}
     env_cfg = env_config_from_dict(env_d)
@@ -221,8 +238,10 @@ def train(args: TrainArgs) -> dict[str, Any]:
     env_cfg = env_config_from_dict(config["env"])
     dt = float(config["control_period"])
     world = make_world(config["world_source"])
+    # The world a checkpoint describes (eval's fallback): the training world, or the default world for a mix.
+    shown = world if isinstance(world, World) else default_world()
     (run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
-    (run_dir / "config.json").write_text(json.dumps({**config, "world": world_description(world)}, indent=2))
+    (run_dir / "config.json").write_text(json.dumps({**config, "world": world_description(shown)}, indent=2))
 
     torch.set_num_threads(cfg.torch_threads)
     torch.manual_seed(cfg.seed)
@@ -263,7 +282,7 @@ def train(args: TrainArgs) -> dict[str, Any]:
     last = start_iter
 
     def state(it: int) -> dict[str, Any]:
-        return {"config": config, "world": world_description(world), "iteration": it, "frames": frames,
+        return {"config": config, "world": world_description(shown), "iteration": it, "frames": frames,
                 "wall_time": wall, "actor": actor.state_dict(), "critic": critic.state_dict(),
                 "optimizer": optimizer.state_dict(), "obs_stats": stats.state_dict() if stats else {},
                 "rng": torch.get_rng_state(),

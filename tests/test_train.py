@@ -58,6 +58,7 @@ def test_smoke_run_writes_outputs(tiny: Path, tmp_path: Path) -> None:
     ck = load_checkpoint(run / "checkpoints" / "latest.pt")
     assert ck["iteration"] == 2 and ck["frames"] == 320 and ck["config"]["ppo"]["frames_per_batch"] == 160
     assert (run / "checkpoints" / "best.pt").exists()
+    assert list((run / "tb").glob("events.out.tfevents.*"))  # TensorBoard scalars
 
 
 def test_resume_is_exact(tiny: Path, tmp_path: Path) -> None:

@@ -11,17 +11,22 @@ OBS_MODES = ("paper", "ranger")
 
 @dataclass(frozen=True)
 class RewardConfig:
-    """Weights of the named reward terms of Eq. (15); reward = sum(weight * term)."""
+    """Weights of the named reward terms of Eq. (15); reward = sum(weight * term).
+
+    The paper gives the terms but not the weights. These were chosen by training runs on the default
+    world (train/README.md): a collision penalty larger than the progress still to be gained (10 vs
+    ~14 m) taught the policy to hover in place; 3 with a 30 arrival bonus solves it in about a minute.
+    """
 
     progress: float = 1.0
     """Weight of Delta Dis_t = Dis_{t-1} - Dis_t (m): reward per metre of approach."""
-    energy: float = 0.002
+    energy: float = 0.0002
     """Weight (penalty, subtracted) of E_cost_t = |U_t^2 - U_{t-1}^2|, per (m/s)^2."""
     over_speed: float = 0.2
     """Weight (penalty) of |Over_speed| = max(0, U_t - Max_speed), per m/s (Eq. 16)."""
-    collide: float = 10.0
+    collide: float = 3.0
     """Symbol term on collision or leaving the arena (penalty)."""
-    arrive: float = 10.0
+    arrive: float = 30.0
     """Symbol term on arrival (bonus)."""
     soft: float = 0.1
     """Weight of soft constraints: -1 per step inside a keep-out zone, +1 inside a point of interest."""

@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import gymnasium as gym
 
-from drone_nav.envs.core import ActionError, FixedWorld, GeneratedWorlds, NavCore, WorldList
+from drone_nav.envs.core import ActionError, FixedWorld, GeneratedWorlds, MixedWorlds, NavCore, WorldList
 from drone_nav.envs.gym_env import DroneNavEnv
 
-__all__ = ["ActionError", "DroneNavEnv", "FixedWorld", "GeneratedWorlds", "NavCore", "WorldList"]
+__all__ = ["ActionError", "DroneNavEnv", "FixedWorld", "GeneratedWorlds", "MixedWorlds", "NavCore", "WorldList"]
 
 
 def _make_style(style: str, obs_mode: str = "paper", **kwargs: object) -> DroneNavEnv:

@@ -23,7 +23,7 @@ from drone_nav.config.world import WorldConfig
 from drone_nav.sim import BatchSimulation
 from drone_nav.world.build import build_model, cylinder_geometry
 from drone_nav.world.generate import generate
-from drone_nav.world.layout import World
+from drone_nav.world.layout import World, WorldError
 
 
 class ActionError(ValueError):
@@ -75,6 +75,72 @@ class GeneratedWorlds:
     def sample(self, rng: np.random.Generator) -> World:
         """A new world."""
         return generate(self.cfg, rng)
+
+
+@dataclass(frozen=True)
+class MixedWorlds:
+    """A new world every episode: a style drawn uniformly from ``styles``, a cylinder count uniformly
+    from [``count_min``, ``count_max``], everything else from ``base``.
+
+    The spread of counts is the curriculum: easy (sparse) and hard (dense) worlds are mixed in every
+    batch, so no schedule has to be tuned to the run length.
+    """
+
+    base: WorldConfig
+    styles: tuple[str, ...]
+    count_min: int
+    count_max: int
+    random_endpoints: bool = False
+    """Also draw start and goal: start uniform in the obstacle region (1 m in from its edges), goal at a
+    uniform heading and a distance in [``min_distance``, ``max_distance``] m, inside the region."""
+    min_distance: float = 8.0
+    max_distance: float = 14.0
+    dynamic: bool = True
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.count_min <= self.count_max:
+            raise ValueError(f"MixedWorlds: need 0 <= count_min <= count_max, got {self.count_min}, {self.count_max}")
+        if not self.styles:
+            raise ValueError("MixedWorlds: styles is empty")
+
+    @property
+    def max_cylinders(self) -> int:
+        """Slots needed: lattice and gaps styles may place a few more than asked."""
+        return int(self.count_max * 1.25) + 4
+
+    def sample(self, rng: np.random.Generator) -> World:
+        """A new world of a random style and density (redrawn when a draw cannot be generated)."""
+        err: WorldError | None = None
+        for _ in range(20):
+            try:
+                return self._draw(rng)
+            except WorldError as e:  # e.g. two clusters that do not fit beside a random start/goal
+                err = e
+        raise WorldError(f"MixedWorlds: 20 draws failed; last: {err}")
+
+    def _draw(self, rng: np.random.Generator) -> World:
+        import dataclasses  # noqa: PLC0415
+
+        style = self.styles[int(rng.integers(len(self.styles)))]
+        count = int(rng.integers(self.count_min, self.count_max + 1))
+        cfg = dataclasses.replace(self.base, style=style, count=count)
+        if self.random_endpoints:
+            x0, y0, x1, y1 = self.base.obstacle_region
+            lo, hi = np.array([x0 + 1.0, y0 + 1.0]), np.array([x1 - 1.0, y1 - 1.0])
+            z = self.base.start[2]
+            for _ in range(1000):
+                start = rng.uniform(lo, hi)
+                heading = rng.uniform(-np.pi, np.pi)
+                goal = start + rng.uniform(self.min_distance, self.max_distance) * np.array([np.cos(heading),
+                                                                                             np.sin(heading)])
+                if np.all(goal >= lo) and np.all(goal <= hi):
+                    break
+            else:
+                raise ValueError(f"MixedWorlds: no start/goal {self.min_distance}-{self.max_distance} m apart "
+                                 f"fits in {self.base.obstacle_region}")
+            cfg = dataclasses.replace(cfg, start=(float(start[0]), float(start[1]), z),
+                                      goal=(float(goal[0]), float(goal[1]), z))
+        return generate(cfg, rng)
 
 
 @dataclass(frozen=True)

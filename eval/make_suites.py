@@ -1,0 +1,41 @@
+"""Write the frozen evaluation suites under eval/suites/ (run once; the files are committed).
+
+heldout/  6 styles x densities (15, 25, 34 cylinders in 14 x 14 m) x 2 seeds, start (0, 0), goal
+          (10, 10): worlds no training run sees (seeds 900000+, training draws from SeedSequence spawns).
+paper/    the six Figure-2 styles at the paper's density (34), one world each.
+
+    python eval/make_suites.py
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from drone_nav.config.world import WORLD_STYLES, WorldConfig
+from drone_nav.world import generate, save_world
+
+ROOT = Path(__file__).resolve().parent / "suites"
+DENSITIES = (15, 25, 34)
+SEEDS = (900_001, 900_002)
+
+
+def main() -> None:
+    for sub in ("heldout", "paper"):
+        (ROOT / sub).mkdir(parents=True, exist_ok=True)
+    for style in WORLD_STYLES:
+        for count in DENSITIES:
+            for seed in SEEDS:
+                cfg = dataclasses.replace(WorldConfig(), style=style, count=count)
+                w = generate(cfg, np.random.default_rng(seed)).replace(name=f"{style}-{count}-{seed}")
+                save_world(w, ROOT / "heldout" / f"{w.name}.json")
+        w = generate(dataclasses.replace(WorldConfig(), style=style), np.random.default_rng(800_000))
+        save_world(w.replace(name=f"paper-{style}"), ROOT / "paper" / f"paper-{style}.json")
+    print(f"wrote {len(list((ROOT / 'heldout').glob('*.json')))} held-out and "
+          f"{len(list((ROOT / 'paper').glob('*.json')))} paper worlds under {ROOT}")
+
+
+if __name__ == "__main__":
+    main()
