@@ -9,6 +9,7 @@ gives the same episodes whatever N and whichever wrapper.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol
@@ -119,8 +120,6 @@ class MixedWorlds:
         raise WorldError(f"MixedWorlds: 20 draws failed; last: {err}")
 
     def _draw(self, rng: np.random.Generator) -> World:
-        import dataclasses  # noqa: PLC0415
-
         style = self.styles[int(rng.integers(len(self.styles)))]
         count = int(rng.integers(self.count_min, self.count_max + 1))
         cfg = dataclasses.replace(self.base, style=style, count=count)
