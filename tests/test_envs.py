@@ -246,3 +246,21 @@ def test_rgb_array_render() -> None:
         pytest.skip(f"no offscreen GL: {e}")
     assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8 and frame.std() > 1.0
     env.close()
+
+
+def test_mixed_worlds_vary_style_density_and_endpoints() -> None:
+    from drone_nav.config.world import WORLD_STYLES
+    from drone_nav.envs import MixedWorlds
+
+    src = MixedWorlds(WorldConfig(), WORLD_STYLES, 8, 40, random_endpoints=True)
+    core = NavCore(src, 24, env_cfg=EnvConfig(obs_mode="ranger", start_noise=0.0), seed=4)
+    obs = core.reset()
+    worlds = core.worlds
+    assert len({w.name for w in worlds}) >= 4
+    assert len({w.n_cylinders for w in worlds}) >= 8 and all(w.n_cylinders <= core.wm.n_slots for w in worlds)
+    dist = np.array([np.linalg.norm(w.goal[:2] - w.start[:2]) for w in worlds])
+    assert np.all((dist >= 8.0 - 1e-9) & (dist <= 14.0 + 1e-9)) and len({tuple(w.start) for w in worlds}) == 24
+    np.testing.assert_allclose(obs[:, :2], np.array([w.goal[:2] - w.start[:2] for w in worlds]), atol=1e-5)
+    again = NavCore(src, 24, env_cfg=EnvConfig(obs_mode="ranger", start_noise=0.0), seed=4)
+    again.reset()
+    assert [w == v for w, v in zip(worlds, again.worlds, strict=True)] == [True] * 24  # seeded
