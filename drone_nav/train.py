@@ -28,7 +28,7 @@ from tqdm import tqdm
 
 from drone_nav import task
 from drone_nav.config import ConfigError, DroneConfig
-from drone_nav.config.env import EnvConfig, RewardConfig
+from drone_nav.config.env import EnvConfig, RandomizationConfig, RewardConfig
 from drone_nav.config.ppo import PPOConfig
 from drone_nav.config.world import WORLD_STYLES, WorldConfig
 from drone_nav.envs.core import MixedWorlds
@@ -104,6 +104,12 @@ def env_config_from_dict(d: dict[str, Any]) -> EnvConfig:
         raise ConfigError("EnvConfig", unknown[0], f"unknown field (known: {sorted(known)})")
     if "reward" in d:
         d["reward"] = RewardConfig(**d["reward"])
+    if "randomization" in d:
+        r = dict(d["randomization"])
+        for k in ("obs_latency", "action_latency"):
+            if k in r:
+                r[k] = tuple(r[k])
+        d["randomization"] = RandomizationConfig(**r)
     for k in ("keep_out", "points_of_interest"):
         if k in d:
             d[k] = tuple(tuple(z) for z in d[k])

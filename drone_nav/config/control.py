@@ -62,7 +62,7 @@ class ControllerConfig:
     max_rate_integral: float = 0.5
     """Clamp on each rate integrator, rad/s * s."""
 
-    attitude_reserve: float = 0.2
+    attitude_reserve: float = 0.1
     """Share of a rotor's maximum thrust always left to roll/pitch when the collective saturates, 1."""
     default_altitude: float = 1.0
     """Altitude setpoint until one is commanded, m."""

@@ -36,6 +36,68 @@ class RewardConfig:
 
 
 @dataclass(frozen=True)
+class RandomizationConfig:
+    """Per-episode domain randomisation, sensor noise, latency and asynchronous sensors (all off by default).
+
+    Physical factors are drawn uniformly in [1 - x, 1 + x] per environment and episode; the controller
+    keeps its nominal values (it does not know the randomised drone). Latencies are drawn uniformly in
+    the given range and rounded to whole control periods (20 ms): the policy acts on observations that
+    old, and its commands reach the velocity loop that late.
+    """
+
+    mass: float = 0.0
+    """Frame mass spread, fraction (0.2 = +-20 %)."""
+    inertia: float = 0.0
+    """Spread of each principal moment of inertia, fraction (the triangle inequality is kept)."""
+    kf: float = 0.0
+    """Thrust coefficient spread, fraction."""
+    km: float = 0.0
+    """Moment constant spread, fraction."""
+    motor_tau: float = 0.0
+    """Motor time-constant spread (both directions, one factor), fraction."""
+    rotor_drag: float = 0.0
+    """Rotor drag and rolling-moment coefficient spread, fraction."""
+    noise_pos: float = 0.0
+    """Position observation noise (std), m."""
+    noise_vel: float = 0.0
+    """Velocity observation noise (std), m/s."""
+    noise_range: float = 0.0
+    """Range-ray noise (std), in normalised range units."""
+    obs_latency: tuple[float, float] = (0.0, 0.0)
+    """Observation latency range, s."""
+    action_latency: tuple[float, float] = (0.0, 0.0)
+    """Action (command) latency range, s."""
+    pos_rate: float = 50.0
+    """Position sensor update rate, Hz (stale values are held between updates)."""
+    vel_rate: float = 50.0
+    """Velocity sensor update rate, Hz."""
+    range_rate: float = 50.0
+    """Range sensor update rate, Hz."""
+
+    def __post_init__(self) -> None:
+        base.non_negative(self, "noise_pos", "noise_vel", "noise_range")
+        for f in ("mass", "inertia", "kf", "km", "motor_tau", "rotor_drag"):
+            base.in_range(self, f, 0.0, 0.9)
+        for f in ("obs_latency", "action_latency"):
+            lo_hi = getattr(self, f)
+            if len(lo_hi) != 2 or not 0.0 <= lo_hi[0] <= lo_hi[1] <= 1.0:
+                raise base.ConfigError(self, f, f"needs (low, high) with 0 <= low <= high <= 1 s, got {lo_hi!r}")
+        base.positive(self, "pos_rate", "vel_rate", "range_rate")
+
+    @property
+    def physical(self) -> bool:
+        """Whether any model parameter is randomised."""
+        return any(getattr(self, f) > 0 for f in ("mass", "inertia", "kf", "km", "motor_tau", "rotor_drag"))
+
+    @property
+    def enabled(self) -> bool:
+        """Whether anything at all is perturbed."""
+        return (self.physical or self.noise_pos > 0 or self.noise_vel > 0 or self.noise_range > 0
+                or self.obs_latency[1] > 0 or self.action_latency[1] > 0
+                or min(self.pos_rate, self.vel_rate, self.range_rate) < 50.0)
+
+
+@dataclass(frozen=True)
 class EnvConfig:
     """Task settings shared by the gymnasium and TorchRL environments."""
 
@@ -67,6 +129,8 @@ class EnvConfig:
     """Compute the MJCF sensors at every physics step (the policy and controller never read them; ~7%)."""
     reward: RewardConfig = field(default_factory=RewardConfig)
     """Reward weights."""
+    randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
+    """Domain randomisation, noise and latency (off by default)."""
 
     def __post_init__(self) -> None:
         base.positive(self, "max_command_speed", "speed_limit", "ray_range", "max_altitude")

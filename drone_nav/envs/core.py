@@ -196,6 +196,13 @@ class NavCore:
         self.dist_prev = np.zeros(nsim)
         self.u_prev = np.zeros(nsim)
         self.episode_return = np.zeros(nsim)
+        self.perturb = None
+        if self.env_cfg.randomization.enabled:
+            from drone_nav.envs.robust import Perturbations
+
+            self.perturb = Perturbations(self.env_cfg.randomization, self.sim, self.env_cfg.obs_dim,
+                                         1.0 / self.drone_cfg.controller.velocity_hz)
+            self._noise_rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(nsim + 1)[-1])
         self._rays = task.ray_directions(self.env_cfg.n_rays)
         self._ray_groups = np.zeros(mujoco.mjNGROUP, dtype=np.uint8)
         self._ray_groups[names.OBSTACLE_GROUP] = 1
@@ -225,7 +232,7 @@ class NavCore:
         """Start new episodes in environments ``ids`` (default all); returns all observations (N, obs_dim)."""
         idx = np.arange(self.nsim) if ids is None else np.asarray(ids, dtype=np.int64).reshape(-1)
         if idx.size == 0:
-            return self.observe()
+            return self._policy_obs()
         cfg = self.env_cfg
         starts = np.empty((idx.size, 3))
         for j, i in enumerate(idx):
@@ -237,14 +244,24 @@ class NavCore:
             starts[j] = w.start + np.array([noise[0], noise[1], 0.0])
             if cfg.altitude is not None:
                 starts[j, 2] = cfg.altitude
-        if self.source.dynamic:
+        if self.perturb is not None:
+            self.perturb.reset(idx, self.rngs)
+        if self.source.dynamic or (self.perturb is not None and self.perturb.cfg.physical):
             self.sim.set_const(idx)
         self.sim.reset(idx, pos=starts)
         self.steps[idx] = 0
         self.u_prev[idx] = 0.0
         self.episode_return[idx] = 0.0
         self.dist_prev[idx] = np.linalg.norm(self.goal[idx, :2] - starts[:, :2], axis=1)
-        return self.observe()
+        fresh = np.zeros(self.nsim, dtype=bool)
+        fresh[idx] = True
+        return self._policy_obs(fresh)
+
+    def _policy_obs(self, fresh: np.ndarray | None = None) -> np.ndarray:
+        obs = self.observe()
+        if self.perturb is None:
+            return obs
+        return self.perturb.observe(obs, self._noise_rng, fresh)
 
     def ranges(self) -> np.ndarray:
         """Normalised horizontal ranges from each drone, (N, n_rays) in [0, 1]."""
@@ -253,7 +270,8 @@ class NavCore:
         return task.normalise_ranges(dist, self.env_cfg.ray_range)
 
     def observe(self) -> np.ndarray:
-        """Observations (N, obs_dim) float32 (see :func:`drone_nav.task.observation`)."""
+        """True observations (N, obs_dim) float32 (see :func:`drone_nav.task.observation`); what the policy
+        gets from :meth:`reset`/:meth:`step` adds the configured noise, latency and sensor rates."""
         ranges = self.ranges() if self.env_cfg.obs_mode == "ranger" else None
         return task.observation(self.env_cfg, self.sim.pos, self.sim.vel, self.goal, ranges)
 
@@ -270,8 +288,10 @@ class NavCore:
             bad = np.argwhere(~np.all(np.isfinite(a), axis=1)).ravel().tolist()
             raise ActionError(f"actions must be finite; environments {bad} got {a[bad].tolist()}")
         cmd = np.clip(a, -1.0, 1.0) * self.env_cfg.max_command_speed
-        self.sim.set_setpoints(cmd)
+        self.sim.set_setpoints(cmd if self.perturb is None else self.perturb.command(cmd))
         self.sim.step_control(1)
+        if self.perturb is not None:
+            self.perturb.advance()
         self.steps += 1
         pos = self.sim.pos
         code = task.outcome(self.env_cfg, pos, self.goal, self.goal_radius, self.bounds, self.sim.contact, self.steps)
@@ -283,4 +303,4 @@ class NavCore:
         self.dist_prev = dist
         self.u_prev = u
         self.episode_return += reward
-        return self.observe(), reward, terms, code
+        return self._policy_obs(), reward, terms, code
