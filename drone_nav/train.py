@@ -31,11 +31,12 @@ from drone_nav.config import ConfigError, DroneConfig
 from drone_nav.config.env import EnvConfig, RandomizationConfig, RewardConfig
 from drone_nav.config.ppo import PPOConfig
 from drone_nav.config.world import WORLD_STYLES, WorldConfig
-from drone_nav.envs.core import MixedWorlds
+from drone_nav.envs.core import MixedWorlds, NavCore
 from drone_nav.rl import ppo
 from drone_nav.rl.checkpoint import load_checkpoint, save_checkpoint, world_description
 from drone_nav.rl.evaluate import EvalResult, evaluate
 from drone_nav.rl.models import make_actor, make_critic
+from drone_nav.rl.policy import PolicyPilot
 from drone_nav.world import default_world, generate, load_world
 from drone_nav.world.layout import World
 
@@ -242,7 +243,6 @@ def train(args: TrainArgs) -> dict[str, Any]:
         run_dir = args.run_dir or Path("runs") / datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     cfg = PPOConfig.from_dict(config["ppo"])
     env_cfg = env_config_from_dict(config["env"])
-    dt = float(config["control_period"])
     world = make_world(config["world_source"])
     # The world a checkpoint describes (eval's fallback): the training world, or the default world for a mix.
     shown = world if isinstance(world, World) else default_world()
@@ -252,7 +252,7 @@ def train(args: TrainArgs) -> dict[str, Any]:
     torch.set_num_threads(cfg.torch_threads)
     torch.manual_seed(cfg.seed)
     env = ppo.make_env(world, cfg.num_envs, env_cfg, cfg.seed, cfg.env_threads)
-    eval_env = ppo.make_env(world, cfg.eval_episodes, env_cfg, cfg.eval_seed, cfg.env_threads)
+    eval_core = NavCore(world, cfg.eval_episodes, env_cfg=env_cfg, nthread=cfg.env_threads, seed=cfg.eval_seed)
     obs_dim = env_cfg.obs_dim
     actor = make_actor(cfg, obs_dim, env.action_spec)
     critic = make_critic(cfg, obs_dim)
@@ -272,8 +272,7 @@ def train(args: TrainArgs) -> dict[str, Any]:
         hist = ckpt["history"]
         returns, best_success = hist["returns"].tolist(), float(hist["best_success"])
         solved_s = hist.get("solved_s")
-    for e in (env, eval_env):
-        ppo.set_obs_norm(e, stats)
+    ppo.set_obs_norm(env, stats)
     seeder = ppo.IterationSeeder(env, cfg.seed, start_iter)
     collector = ppo.make_collector(env, actor, cfg, seeder)
     if ckpt is not None:
@@ -329,8 +328,7 @@ def train(args: TrainArgs) -> dict[str, Any]:
         if stats is not None:  # running observation statistics, frozen during the next collection
             norm = ppo.obs_norm(env)
             stats.update(data["observation"].double() * norm.scale.double() + norm.loc.double())
-            for e in (env, eval_env):
-                ppo.set_obs_norm(e, stats)
+            ppo.set_obs_norm(env, stats)
         t_update = time.perf_counter() - t1
         frames += cfg.frames_per_batch
         wall += t_collect + t_update
@@ -356,7 +354,9 @@ def train(args: TrainArgs) -> dict[str, Any]:
         final = it == cfg.iterations - 1 or (args.stop_after is not None and done_here + 1 >= args.stop_after)
         ev = None
         if final or (cfg.eval_every and (it + 1) % cfg.eval_every == 0):
-            ev = last_eval = evaluate(eval_env, actor, dt, seed=cfg.eval_seed)
+            norm = ppo.obs_norm(env)
+            pilot = PolicyPilot(actor, norm.loc.clone(), norm.scale.clone(), env_cfg, cfg)
+            ev = last_eval = evaluate(eval_core, pilot, seed=cfg.eval_seed)
             row.update(eval_success=ev.success, eval_collision=ev.collision, eval_timeout=ev.timeout,
                        eval_return=ev.mean_return, eval_time_to_goal=ev.mean_time_to_goal)
             if args.target_success is not None and solved_s is None and ev.success >= args.target_success:

@@ -49,32 +49,45 @@ class DeterministicPolicy(nn.Module):
 
 
 class PolicyPilot:
-    """A checkpoint's actor flying N drones deterministically (see :class:`drone_nav.flights.Pilot`)."""
+    """An actor flying N drones deterministically (see :class:`drone_nav.flights.Pilot`).
 
-    def __init__(self, state: dict[str, Any], source: str = "<memory>") -> None:
-        config = state["config"]
+    ``loc``/``scale`` (obs_dim,) standardise raw observations as the training env did.
+    """
+
+    def __init__(self, actor: nn.Module, loc: torch.Tensor, scale: torch.Tensor, env_cfg: EnvConfig,
+                 ppo_cfg: PPOConfig, world: World | None = None, source: str = "<memory>") -> None:
+        self.actor = actor
+        self.loc, self.scale = loc.float(), scale.float()
+        self.env_cfg = env_cfg
+        self.ppo_cfg = ppo_cfg
+        self.world = world
         self.source = source
-        self.ppo_cfg = PPOConfig.from_dict(config["ppo"])
-        from drone_nav.train import env_config_from_dict
 
-        self.env_cfg: EnvConfig = env_config_from_dict(config["env"])
-        self.world: World = world_from_description(state["world"])
-        d = self.env_cfg.obs_dim
+    @classmethod
+    def from_state(cls, state: dict[str, Any], source: str = "<memory>") -> PolicyPilot:
+        """From a loaded checkpoint dict (:func:`~drone_nav.rl.checkpoint.load_checkpoint`)."""
+        config = state["config"]
+        ppo_cfg = PPOConfig.from_dict(config["ppo"])
+        from drone_nav.train import env_config_from_dict  # the one place that parses [env]
+
+        env_cfg = env_config_from_dict(config["env"])
+        d = env_cfg.obs_dim
         spec = Bounded(low=-1.0, high=1.0, shape=(ACTION_DIM,), dtype=torch.float32)
-        self.actor = make_actor(self.ppo_cfg, d, spec)
-        self.actor.load_state_dict(state["actor"])
-        self.actor.eval()
-        if self.ppo_cfg.normalize_obs and state.get("obs_stats"):
+        actor = make_actor(ppo_cfg, d, spec)
+        actor.load_state_dict(state["actor"])
+        actor.eval()
+        if ppo_cfg.normalize_obs and state.get("obs_stats"):
             stats = RunningStats(d)
             stats.load_state_dict(state["obs_stats"])
-            self.loc, self.scale = stats.loc_scale()
+            loc, scale = stats.loc_scale()
         else:
-            self.loc, self.scale = torch.zeros(d), torch.ones(d)
+            loc, scale = torch.zeros(d), torch.ones(d)
+        return cls(actor, loc, scale, env_cfg, ppo_cfg, world_from_description(state["world"]), source)
 
     @classmethod
     def from_checkpoint(cls, path: str | os.PathLike[str]) -> PolicyPilot:
         """Load ``path`` safely (raises :class:`~drone_nav.rl.checkpoint.CheckpointError` naming it)."""
-        return cls(load_checkpoint(path), str(path))
+        return cls.from_state(load_checkpoint(path), str(path))
 
     @torch.no_grad()
     def act(self, obs: np.ndarray) -> np.ndarray:
