@@ -9,7 +9,7 @@ import numpy as np
 
 from drone_nav.config.env import EnvConfig
 
-REWARD_TERMS = ("progress", "energy", "over_speed", "symbol", "soft")
+REWARD_TERMS = ("progress", "energy", "over_speed", "symbol", "soft", "proximity")
 """Names of the reward terms, in Eq. (15) order (each is logged as reward/<name>)."""
 
 OUTCOMES = ("running", "arrived", "collision", "out_of_bounds", "timeout")
@@ -71,12 +71,14 @@ def outcome(cfg: EnvConfig, pos: np.ndarray, goal: np.ndarray, goal_radius: np.n
 
 
 def reward_terms(cfg: EnvConfig, dist_prev: np.ndarray, dist: np.ndarray, u: np.ndarray, u_prev: np.ndarray,
-                 pos_xy: np.ndarray, code: np.ndarray) -> dict[str, np.ndarray]:
+                 pos_xy: np.ndarray, code: np.ndarray, clearance: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """The raw (unweighted, signed as in the paper) terms of Eq. (15), each (N,).
 
     ``dist`` distance to the goal (m), ``u`` commanded horizontal speed |U_t| (m/s).
     progress = Dis_{t-1} - Dis_t; energy = |U_t^2 - U_{t-1}^2|; over_speed = max(0, U_t - Max_speed);
-    symbol = +1 arrival, -1 collision or out of bounds, else 0; soft = #points of interest - #keep-out zones.
+    symbol = +1 arrival, -1 collision or out of bounds, else 0; soft = #points of interest - #keep-out zones;
+    proximity = max(0, 1 - clearance / safe_distance), ``clearance`` (N,) m from the footprint's edge to the
+    nearest obstacle (0 where not given).
     """
     symbol = np.where(code == ARRIVED, 1.0, np.where((code == COLLISION) | (code == OUT_OF_BOUNDS), -1.0, 0.0))
     return {
@@ -85,6 +87,8 @@ def reward_terms(cfg: EnvConfig, dist_prev: np.ndarray, dist: np.ndarray, u: np.
         "over_speed": np.maximum(0.0, u - cfg.speed_limit),
         "symbol": symbol,
         "soft": zone_count(pos_xy, cfg.points_of_interest) - zone_count(pos_xy, cfg.keep_out),
+        "proximity": (np.zeros(len(dist)) if clearance is None
+                      else np.clip(1.0 - clearance / cfg.reward.safe_distance, 0.0, 1.0)),
     }
 
 
@@ -98,4 +102,5 @@ def weighted(cfg: EnvConfig, terms: dict[str, np.ndarray]) -> dict[str, np.ndarr
         "over_speed": -w.over_speed * terms["over_speed"],
         "symbol": np.where(sym > 0, w.arrive * sym, w.collide * sym),
         "soft": w.soft * terms["soft"],
+        "proximity": -w.proximity * terms["proximity"],
     }

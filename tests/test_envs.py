@@ -264,3 +264,15 @@ def test_mixed_worlds_vary_style_density_and_endpoints() -> None:
     again = NavCore(src, 24, env_cfg=EnvConfig(obs_mode="ranger", start_noise=0.0), seed=4)
     again.reset()
     assert [w == v for w, v in zip(worlds, again.worlds, strict=True)] == [True] * 24  # seeded
+
+
+def test_proximity_term_rises_towards_contact() -> None:
+    cfg = EnvConfig(reward=RewardConfig(proximity=0.2, safe_distance=0.5))
+    z = np.zeros(3)
+    raw = task.reward_terms(cfg, z, z, z, z, np.zeros((3, 2)), np.zeros(3, dtype=np.int64),
+                            clearance=np.array([0.0, 0.25, 1.0]))
+    np.testing.assert_allclose(raw["proximity"], [1.0, 0.5, 0.0])
+    np.testing.assert_allclose(task.weighted(cfg, raw)["proximity"], [-0.2, -0.1, 0.0])
+    core = NavCore(make_world([(3.0, 0.0, 0.5, 3.0)]), 1, env_cfg=cfg)
+    core.reset()
+    assert core.clearance()[0] == pytest.approx(3.0 - 0.5 - 0.3555, abs=0.15)  # start noise +-0.1 m

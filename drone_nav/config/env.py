@@ -30,9 +30,15 @@ class RewardConfig:
     """Symbol term on arrival (bonus)."""
     soft: float = 0.1
     """Weight of soft constraints: -1 per step inside a keep-out zone, +1 inside a point of interest."""
+    proximity: float = 0.0
+    """Weight (penalty) of obstacle proximity, a soft constraint: max(0, 1 - clearance / safe_distance)
+    per step, clearance = footprint edge to the nearest cylinder surface (m). 0 = off (the paper)."""
+    safe_distance: float = 0.5
+    """Clearance below which the proximity penalty starts, m."""
 
     def __post_init__(self) -> None:
-        base.non_negative(self, "progress", "energy", "over_speed", "collide", "arrive", "soft")
+        base.non_negative(self, "progress", "energy", "over_speed", "collide", "arrive", "soft", "proximity")
+        base.positive(self, "safe_distance")
 
 
 @dataclass(frozen=True)

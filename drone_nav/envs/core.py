@@ -189,6 +189,9 @@ class NavCore:
             self._geom_pos = self.sim.expand("geom_pos")
             self._geom_size = self.sim.expand("geom_size")
             self._site_pos = self.sim.expand("site_pos")
+        # Cylinder slots per environment (x, y, radius), for the proximity term; parked slots are far away.
+        self._cyl = np.tile(self._slots(first), (nsim, 1, 1))
+        self._footprint = self.drone_cfg.airframe.footprint_radius
         self.goal = np.tile(first.goal, (nsim, 1))
         self.goal_radius = np.full(nsim, first.goal_radius)
         self.bounds = np.tile(first.bounds, (nsim, 1))
@@ -216,8 +219,19 @@ class NavCore:
         """Observation size."""
         return self.env_cfg.obs_dim
 
+    def _slots(self, world: World) -> np.ndarray:
+        pos, size = cylinder_geometry(world, self.wm.n_slots)
+        return np.column_stack([pos[:, :2], np.where(pos[:, 2] < 0, -1e6, size[:, 0])])  # parked: never near
+
+    def clearance(self) -> np.ndarray:
+        """Horizontal distance from each drone's footprint edge to the nearest cylinder surface, (N,) m."""
+        p = self.sim.pos[:, None, :2]
+        d = np.hypot(p[..., 0] - self._cyl[..., 0], p[..., 1] - self._cyl[..., 1]) - self._cyl[..., 2]
+        return d.min(axis=1) - self._footprint if d.shape[1] else np.full(self.nsim, np.inf)
+
     def _set_world(self, i: int, world: World) -> None:
         self.worlds[i] = world
+        self._cyl[i] = self._slots(world)
         self.goal[i] = world.goal
         self.goal_radius[i] = world.goal_radius
         self.bounds[i] = world.bounds
@@ -297,7 +311,8 @@ class NavCore:
         code = task.outcome(self.env_cfg, pos, self.goal, self.goal_radius, self.bounds, self.sim.contact, self.steps)
         dist = np.linalg.norm(self.goal[:, :2] - pos[:, :2], axis=1)
         u = np.linalg.norm(cmd, axis=1)
-        raw = task.reward_terms(self.env_cfg, self.dist_prev, dist, u, self.u_prev, pos[:, :2], code)
+        clear = self.clearance() if self.env_cfg.reward.proximity > 0 else None
+        raw = task.reward_terms(self.env_cfg, self.dist_prev, dist, u, self.u_prev, pos[:, :2], code, clear)
         terms = task.weighted(self.env_cfg, raw)
         reward = sum(terms.values())
         self.dist_prev = dist
