@@ -37,6 +37,8 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     ap.add_argument("--style", help="generator style (with --seed-world)")
     ap.add_argument("--world-seed", type=int, default=0, help="generator seed for --style")
     ap.add_argument("--suite", help="directory of world files, or comma-separated style:seed pairs")
+    ap.add_argument("--moving", type=int, default=0, help="moving cylinders added to generated worlds")
+    ap.add_argument("--moving-speed", type=float, default=1.0, help="their speed, m/s")
     ap.add_argument("--episodes", type=int, default=100, help="episodes per world")
     ap.add_argument("--seed", type=int, default=0, help="seed of the start perturbations")
     ap.add_argument("--start-noise", type=float, default=None, help="start perturbation, +-m per axis")
@@ -62,7 +64,8 @@ def _worlds(args: argparse.Namespace, fallback: Any) -> list[Any]:
     from drone_nav.world import generate, load_world
 
     def styled(style: str, seed: int) -> Any:
-        w = generate(WorldConfig(style=style), np.random.default_rng(seed))
+        cfg = WorldConfig(style=style, moving=args.moving, moving_speed=args.moving_speed)
+        w = generate(cfg, np.random.default_rng(seed))
         return w.replace(name=f"{style}:{seed}")
 
     if args.layout is not None:

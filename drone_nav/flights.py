@@ -42,6 +42,8 @@ class Flights:
     """(N, T, 2) commanded horizontal velocity, m/s (index t = the command applied after state t)."""
     qpos: np.ndarray
     """(N, T, nq) full MuJoCo positions (for video replay)."""
+    mocap: np.ndarray
+    """(N, T, nmocap, 3) moving-obstacle positions, m (nmocap = 0 without movers)."""
     steps: np.ndarray
     """(N,) control steps flown."""
     outcome: np.ndarray
@@ -65,7 +67,10 @@ def fly(core: NavCore, pilot: Pilot) -> Flights:
     vel = np.zeros((n, tmax + 1, 3))
     cmd = np.zeros((n, tmax + 1, 2))
     qpos = np.zeros((n, tmax + 1, nq))
-    pos[:, 0], vel[:, 0], qpos[:, 0] = core.sim.pos, core.sim.vel, core.sim.qpos
+    nmocap = core.wm.model.nmocap
+    mocap_live = core.sim.batch.bind("mocap_pos") if nmocap else np.zeros((n, 0, 3))
+    mocap = np.zeros((n, tmax + 1, nmocap, 3))
+    pos[:, 0], vel[:, 0], qpos[:, 0], mocap[:, 0] = core.sim.pos, core.sim.vel, core.sim.qpos, mocap_live
     done = np.zeros(n, dtype=bool)
     steps = np.zeros(n, dtype=np.int64)
     outcome = np.zeros(n, dtype=np.int64)
@@ -79,16 +84,18 @@ def fly(core: NavCore, pilot: Pilot) -> Flights:
         live = ~done
         cmd[live, t - 1] = np.clip(action[live], -1, 1) * core.env_cfg.max_command_speed
         pos[live, t], vel[live, t], qpos[live, t] = core.sim.pos[live], core.sim.vel[live], core.sim.qpos[live]
+        mocap[live, t] = mocap_live[live]
         returns[live] += reward[live]
         ended = live & (code != task.RUNNING)
         steps[ended] = t
         outcome[ended] = code[ended]
         done |= ended
     t_end = t
-    for arr in (pos, vel, qpos):
+    for arr in (pos, vel, qpos, mocap):
         for i in range(n):
             arr[i, steps[i] + 1:t_end + 1] = arr[i, steps[i]]
     return Flights(pos=pos[:, :t_end + 1], vel=vel[:, :t_end + 1], cmd=cmd[:, :t_end + 1], qpos=qpos[:, :t_end + 1],
+                   mocap=mocap[:, :t_end + 1],
                    steps=steps, outcome=outcome, returns=returns, dt=1.0 / core.drone_cfg.controller.velocity_hz,
                    worlds=list(core.worlds))
 

@@ -25,7 +25,7 @@ def render_frames(flights: Flights, episode: int = 0, width: int = 640, height: 
     The views are side by side: by default the chase camera and the top-down view. Shadows are off.
     """
     world = flights.worlds[episode]
-    model = build_model(world, drone_cfg).model
+    model = build_model(world, drone_cfg, n_mover_slots=flights.mocap.shape[2]).model
     model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
     model.vis.global_.offheight = max(model.vis.global_.offheight, height)
     data = mujoco.MjData(model)
@@ -42,6 +42,7 @@ def render_frames(flights: Flights, episode: int = 0, width: int = 640, height: 
     try:
         for t in steps:
             data.qpos[:] = flights.qpos[episode, t]
+            data.mocap_pos[:] = flights.mocap[episode, t]
             mujoco.mj_kinematics(model, data)
             mujoco.mj_comPos(model, data)  # subtree centres of mass: the tracking camera follows them
             mujoco.mj_camlight(model, data)
@@ -87,6 +88,10 @@ def plot_flights(groups: dict[str, Flights], path: str | Path, episode_limit: in
     for m in w.meshes:
         fp = m.footprint_xy
         ax.fill(fp[:, 0], fp[:, 1], color="0.55")
+    for j, (x, y, r, _, _, _) in enumerate(w.movers):
+        ax.add_patch(plt.Circle((x, y), r, fill=False, color="firebrick", label="moving (t=0)" if j == 0 else None))
+        k = int(first.steps[0]) + 1
+        ax.plot(first.mocap[0, :k, j, 0], first.mocap[0, :k, j, 1], ":", color="firebrick", lw=1)
     ax.plot(*w.start[:2], "o", color="tab:blue", ms=10, label="start")
     ax.add_patch(plt.Rectangle(w.goal[:2] - 0.3, 0.6, 0.6, color="gold", label="goal"))
     ax.add_patch(plt.Circle(w.goal[:2], w.goal_radius, fill=False, ls="--", color="goldenrod"))

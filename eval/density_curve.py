@@ -19,7 +19,8 @@ def main() -> None:
     ap.add_argument("--pilot", default=None, help="'policy' or 'baseline' (default: the primary pilot)")
     ap.add_argument("--plot", default=None, help="write the curve here (PNG)")
     args = ap.parse_args()
-    doc = json.load(open(args.json))
+    with open(args.json) as f:
+        doc = json.load(f)
     worlds = doc["pilots"][args.pilot]["worlds"] if args.pilot else doc["worlds"]
     by: dict[str, dict[int, list[float]]] = defaultdict(lambda: defaultdict(list))
     for w in worlds:

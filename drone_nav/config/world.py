@@ -67,6 +67,10 @@ class WorldConfig:
     """Cell size of the solvability search grid (m)."""
     max_attempts: int = 50
     """Resampling attempts before generation gives up with ``WorldError`` (-)."""
+    moving: int = 0
+    """Moving cylinders added to the world (constant velocity, bouncing off the bounds)."""
+    moving_speed: float = 1.0
+    """Speed of the moving cylinders, m/s (heading uniform at random)."""
 
     def __post_init__(self) -> None:
         one_of(self, "style", WORLD_STYLES)
@@ -74,7 +78,9 @@ class WorldConfig:
             raise ConfigError(self, "count", f"must be an integer >= 0, got {self.count!r}")
         positive(self, "radius", "height", "cluster_radius", "corridor_width", "gap_width")
         positive(self, "goal_radius", "grid_resolution")
-        non_negative(self, "min_spacing", "lattice_jitter", "start_clearance", "goal_clearance")
+        non_negative(self, "min_spacing", "lattice_jitter", "start_clearance", "goal_clearance", "moving_speed")
+        if not isinstance(self.moving, int) or isinstance(self.moving, bool) or self.moving < 0:
+            raise ConfigError(self, "moving", f"must be an integer >= 0, got {self.moving!r}")
         non_negative(self, "drone_radius")
         positive_int(self, "max_attempts")
         for name, n in (("bounds", 4), ("obstacle_region", 4), ("start", 3), ("goal", 3)):

@@ -22,7 +22,7 @@ from drone_nav.config import DroneConfig
 from drone_nav.config.env import EnvConfig
 from drone_nav.config.world import WorldConfig
 from drone_nav.sim import BatchSimulation
-from drone_nav.world.build import build_model, cylinder_geometry
+from drone_nav.world.build import build_model, cylinder_geometry, mover_positions
 from drone_nav.world.generate import generate
 from drone_nav.world.layout import World, WorldError
 
@@ -56,6 +56,11 @@ class FixedWorld:
         """Cylinders of the world."""
         return self.world.n_cylinders
 
+    @property
+    def max_movers(self) -> int:
+        """Moving cylinders of the world."""
+        return len(self.world.movers)
+
     def sample(self, rng: np.random.Generator) -> World:
         """The fixed world."""
         return self.world
@@ -72,6 +77,11 @@ class GeneratedWorlds:
     def max_cylinders(self) -> int:
         """The configured count."""
         return self.cfg.count
+
+    @property
+    def max_movers(self) -> int:
+        """The configured number of moving cylinders."""
+        return self.cfg.moving
 
     def sample(self, rng: np.random.Generator) -> World:
         """A new world."""
@@ -108,6 +118,11 @@ class MixedWorlds:
     def max_cylinders(self) -> int:
         """Slots needed: lattice and gaps styles may place a few more than asked."""
         return int(self.count_max * 1.25) + 4
+
+    @property
+    def max_movers(self) -> int:
+        """The base config's number of moving cylinders."""
+        return self.base.moving
 
     def sample(self, rng: np.random.Generator) -> World:
         """A new world of a random style and density (redrawn when a draw cannot be generated)."""
@@ -154,6 +169,11 @@ class WorldList:
         """The largest cylinder count of the list."""
         return max(w.n_cylinders for w in self.worlds)
 
+    @property
+    def max_movers(self) -> int:
+        """The most moving cylinders of any world of the list."""
+        return max(len(w.movers) for w in self.worlds)
+
     def sample(self, rng: np.random.Generator) -> World:
         """One of the worlds."""
         return self.worlds[int(rng.integers(len(self.worlds)))]
@@ -180,7 +200,9 @@ class NavCore:
         self.nsim = nsim
         self.seed(seed)
         first = self.source.sample(np.random.default_rng(seed))
-        self.wm = build_model(first, self.drone_cfg, n_slots=max(self.source.max_cylinders, first.n_cylinders))
+        n_movers = max(int(getattr(self.source, "max_movers", 0)), len(first.movers))
+        self.wm = build_model(first, self.drone_cfg, n_slots=max(self.source.max_cylinders, first.n_cylinders),
+                              n_mover_slots=n_movers)
         if not self.env_cfg.sensors:
             self.wm.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
         self.sim = BatchSimulation(self.wm.model, nsim, nthread, self.drone_cfg)
@@ -189,6 +211,10 @@ class NavCore:
             self._geom_pos = self.sim.expand("geom_pos")
             self._geom_size = self.sim.expand("geom_size")
             self._site_pos = self.sim.expand("site_pos")
+        # Moving cylinders: (N, slots, 4) x, y, vx, vy and (N, slots) radius (0: unused), mocap positions.
+        self._movers = np.zeros((nsim, n_movers, 4))
+        self._mover_r = np.zeros((nsim, n_movers))
+        self._mocap = self.sim.batch.bind("mocap_pos") if n_movers else None
         # Cylinder slots per environment (x, y, radius), for the proximity term; parked slots are far away.
         self._cyl = np.tile(self._slots(first), (nsim, 1, 1))
         self._footprint = self.drone_cfg.airframe.footprint_radius
@@ -224,10 +250,39 @@ class NavCore:
         return np.column_stack([pos[:, :2], np.where(pos[:, 2] < 0, -1e6, size[:, 0])])  # parked: never near
 
     def clearance(self) -> np.ndarray:
-        """Horizontal distance from each drone's footprint edge to the nearest cylinder surface, (N,) m."""
+        """Horizontal distance from each drone's footprint edge to the nearest (static or moving) cylinder
+        surface, (N,) m."""
         p = self.sim.pos[:, None, :2]
         d = np.hypot(p[..., 0] - self._cyl[..., 0], p[..., 1] - self._cyl[..., 1]) - self._cyl[..., 2]
+        if self._movers.shape[1]:
+            m = self._movers
+            dm = np.hypot(p[..., 0] - m[..., 0], p[..., 1] - m[..., 1]) - self._mover_r
+            d = np.concatenate([d, np.where(self._mover_r > 0, dm, np.inf)], axis=1)
         return d.min(axis=1) - self._footprint if d.shape[1] else np.full(self.nsim, np.inf)
+
+    def _load_movers(self, ids: np.ndarray) -> None:
+        for i in ids:
+            mv = self.worlds[i].movers
+            k = len(mv)
+            self._movers[i] = 0.0
+            self._mover_r[i] = 0.0
+            self._movers[i, :k] = mv[:, [0, 1, 4, 5]]
+            self._mover_r[i, :k] = mv[:, 2]
+            self._mocap[i, self.wm.mover_mocap] = mover_positions(mv, self._movers.shape[1])
+
+    def _move_movers(self, dt: float) -> None:
+        """Advance the moving cylinders by ``dt`` s; they bounce off the arena bounds (reflected velocity)."""
+        m = self._movers
+        m[..., :2] += dt * m[..., 2:]
+        for axis, (lo, hi) in enumerate(((0, 2), (1, 3))):
+            low = self.bounds[:, lo, None] + self._mover_r
+            high = self.bounds[:, hi, None] - self._mover_r
+            out = (m[..., axis] < low) | (m[..., axis] > high)
+            m[..., axis] = np.clip(m[..., axis], low, high)
+            m[..., 2 + axis] = np.where(out, -m[..., 2 + axis], m[..., 2 + axis])
+        active = self._mover_r > 0
+        xy = self._mocap[:, self.wm.mover_mocap, :2]
+        self._mocap[:, self.wm.mover_mocap, :2] = np.where(active[..., None], m[..., :2], xy)
 
     def _set_world(self, i: int, world: World) -> None:
         self.worlds[i] = world
@@ -263,6 +318,8 @@ class NavCore:
         if self.source.dynamic or (self.perturb is not None and self.perturb.cfg.physical):
             self.sim.set_const(idx)
         self.sim.reset(idx, pos=starts)
+        if self._mocap is not None:
+            self._load_movers(idx)
         self.steps[idx] = 0
         self.u_prev[idx] = 0.0
         self.episode_return[idx] = 0.0
@@ -303,6 +360,8 @@ class NavCore:
             raise ActionError(f"actions must be finite; environments {bad} got {a[bad].tolist()}")
         cmd = np.clip(a, -1.0, 1.0) * self.env_cfg.max_command_speed
         self.sim.set_setpoints(cmd if self.perturb is None else self.perturb.command(cmd))
+        if self._mocap is not None:  # the movers jump once per control period (kinematic, 50 Hz)
+            self._move_movers(1.0 / self.drone_cfg.controller.velocity_hz)
         self.sim.step_control(1)
         if self.perturb is not None:
             self.perturb.advance()

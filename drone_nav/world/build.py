@@ -11,6 +11,7 @@ or collisions with the moved geoms go undetected.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import mujoco
@@ -27,6 +28,7 @@ GOAL_BOX = 0.3
 """Half size of the yellow goal box (visual only), m."""
 MESH_RGBA = (0.55, 0.5, 0.45, 1.0)
 CYLINDER_RGBA = (0.35, 0.55, 0.35, 1.0)
+MOVER_RGBA = (0.75, 0.3, 0.25, 1.0)
 
 
 @dataclass(frozen=True)
@@ -41,6 +43,8 @@ class WorldModel:
     """Site id of the goal box."""
     start_site: int
     """Site id of the start marker."""
+    mover_mocap: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    """Mocap ids of the moving-cylinder slots, (n_mover_slots,) int."""
 
     @property
     def n_slots(self) -> int:
@@ -65,10 +69,26 @@ def cylinder_geometry(world: World, n_slots: int) -> tuple[np.ndarray, np.ndarra
     return pos, size
 
 
-def build_world_spec(world: World, cfg: DroneConfig | None = None, n_slots: int | None = None) -> mujoco.MjSpec:
-    """The airframe spec with the arena of ``world`` added (cylinder slots, meshes, goal, cameras)."""
+def mover_positions(movers: np.ndarray, n_slots: int) -> np.ndarray:
+    """Mocap positions (n_slots, 3) m of moving cylinders (M, 6) at their current x, y; unused slots parked."""
+    if len(movers) > n_slots:
+        raise ValueError(f"{len(movers)} moving cylinders but the model has only {n_slots} mover slots")
+    pos = np.tile([0.0, 0.0, -PARK_DEPTH], (n_slots, 1))
+    k = len(movers)
+    pos[:k, 0], pos[:k, 1], pos[:k, 2] = movers[:, 0], movers[:, 1], 0.5 * movers[:, 3]
+    return pos
+
+
+def build_world_spec(world: World, cfg: DroneConfig | None = None, n_slots: int | None = None,
+                     n_mover_slots: int | None = None) -> mujoco.MjSpec:
+    """The airframe spec with the arena of ``world`` added (cylinder slots, mover slots, meshes, goal, cameras).
+
+    Moving cylinders are mocap bodies ``mover_<i>`` (positions are state: ``mocap_pos``), all of one
+    size (the first mover's radius and height, or the world's cylinder defaults).
+    """
     cfg = DroneConfig() if cfg is None else cfg
     n = world.n_cylinders if n_slots is None else n_slots
+    nm = len(world.movers) if n_mover_slots is None else n_mover_slots
     spec = airframe_spec(cfg)
     wb = spec.worldbody
     floor = spec.geom(names.FLOOR)
@@ -80,6 +100,13 @@ def build_world_spec(world: World, cfg: DroneConfig | None = None, n_slots: int 
         wb.add_geom(name=f"{names.OBSTACLE_PREFIX}{i}", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
                     pos=pos[i].tolist(), size=size[i].tolist(), rgba=list(CYLINDER_RGBA),
                     group=names.OBSTACLE_GROUP, contype=1, conaffinity=1)
+    mpos = mover_positions(world.movers, nm)
+    r, h = (world.movers[0, 2], world.movers[0, 3]) if len(world.movers) else (0.25, 3.0)
+    for i in range(nm):
+        body = wb.add_body(name=f"{names.MOVER_PREFIX}{i}", mocap=True, pos=mpos[i].tolist())
+        body.add_geom(name=f"{names.MOVER_PREFIX}{i}_geom", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                      size=[r, 0.5 * h, 0.0], rgba=list(MOVER_RGBA), group=names.OBSTACLE_GROUP,
+                      contype=1, conaffinity=1)
     for j, mesh in enumerate(world.meshes):
         mname = f"{names.MESH_PREFIX}{j}"
         spec.add_mesh(name=mname, uservert=mesh.vertices.ravel().tolist(), userface=mesh.faces.ravel().tolist())
@@ -98,13 +125,18 @@ def build_world_spec(world: World, cfg: DroneConfig | None = None, n_slots: int 
     return spec
 
 
-def build_model(world: World, cfg: DroneConfig | None = None, n_slots: int | None = None) -> WorldModel:
-    """Compile ``world`` with the drone (``n_slots`` cylinder slots, default the world's count)."""
+def build_model(world: World, cfg: DroneConfig | None = None, n_slots: int | None = None,
+                n_mover_slots: int | None = None) -> WorldModel:
+    """Compile ``world`` with the drone (``n_slots`` cylinder and ``n_mover_slots`` mover slots, default the
+    world's counts)."""
     cfg = DroneConfig() if cfg is None else cfg
-    spec = build_world_spec(world, cfg, n_slots)
+    spec = build_world_spec(world, cfg, n_slots, n_mover_slots)
+    nm = len(world.movers) if n_mover_slots is None else n_mover_slots
     model = spec.compile()
     write_params(model, cfg)
     n = world.n_cylinders if n_slots is None else n_slots
     geoms = np.array([model.geom(f"{names.OBSTACLE_PREFIX}{i}").id for i in range(n)], dtype=np.int64)
+    mocap = np.array([model.body_mocapid[model.body(f"{names.MOVER_PREFIX}{i}").id] for i in range(nm)],
+                     dtype=np.int64)
     return WorldModel(model=model, cylinder_geoms=geoms, goal_site=model.site(names.GOAL_SITE).id,
-                      start_site=model.site(names.START_SITE).id)
+                      start_site=model.site(names.START_SITE).id, mover_mocap=mocap)

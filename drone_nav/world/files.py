@@ -197,6 +197,8 @@ def _text_of(world: World) -> str:
                              f"{len(heights)} different heights (use .json)")
     if world.meshes:
         raise WorldFileError("text world files cannot hold mesh obstacles (use .json)")
+    if len(world.movers):
+        raise WorldFileError("text world files cannot hold moving obstacles (use .json)")
     if "\n" in world.name:
         raise WorldFileError(f"world name {world.name!r} cannot contain a newline")
     height = float(heights[0]) if len(heights) else WorldConfig().height
@@ -253,7 +255,7 @@ def _load_json(path: Path, clearance: float) -> World:
         raise WorldFileError(f"{path}: not a UTF-8 text file ({err})") from err
     top = f"{path}"
     doc = _keys(top, doc, {"format", "version", "cylinders"},
-                {"name", "bounds", "start", "goal", "goal_radius", "meshes"})
+                {"name", "bounds", "start", "goal", "goal_radius", "meshes", "movers"})
     if doc["format"] != FORMAT:
         raise WorldFileError(f"{top}: format: must be {FORMAT!r}, got {doc['format']!r}")
     if doc["version"] != VERSION or isinstance(doc["version"], bool):
@@ -292,9 +294,20 @@ def _load_json(path: Path, clearance: float) -> World:
             meshes.append(MeshObstacle(name=str(m["name"]), vertices=verts, faces=faces))
         except (ValueError, TypeError) as err:  # WorldError is a ValueError
             raise WorldFileError(f"{where}: {err}") from err
+    raw_movers = doc.get("movers", [])
+    if not isinstance(raw_movers, list):
+        raise WorldFileError(f"{top}: movers: must be a list, got {type(raw_movers).__name__}")
+    movers = np.zeros((len(raw_movers), 6))
+    for i, m in enumerate(raw_movers):
+        where = f"{top}: movers[{i}]"
+        m = _keys(where, m, {"x", "y", "vx", "vy"}, {"radius", "height"})
+        r = _num(f"{where}.radius", m["radius"], positive=True) if "radius" in m else d.radius
+        h = _num(f"{where}.height", m["height"], positive=True) if "height" in m else d.height
+        movers[i] = (_num(f"{where}.x", m["x"]), _num(f"{where}.y", m["y"]), r, h,
+                     _num(f"{where}.vx", m["vx"]), _num(f"{where}.vy", m["vy"]))
     try:
         return World(name=name, bounds=bounds, start=start, goal=goal, goal_radius=goal_radius,
-                     cylinders=cyl, meshes=tuple(meshes))
+                     cylinders=cyl, meshes=tuple(meshes), movers=movers)
     except WorldError as err:
         raise WorldFileError(f"{path}: {err}") from err
 
@@ -314,6 +327,9 @@ def _json_of(world: World) -> str:
     if world.meshes:
         doc["meshes"] = [{"name": m.name, "vertices": m.vertices.tolist(), "faces": m.faces.tolist()}
                          for m in world.meshes]
+    if len(world.movers):
+        doc["movers"] = [{"x": m[0], "y": m[1], "radius": m[2], "height": m[3], "vx": m[4], "vy": m[5]}
+                         for m in world.movers.tolist()]
     return json.dumps(doc, indent=1) + "\n"
 
 

@@ -298,10 +298,29 @@ def generate(cfg: WorldConfig, rng: np.random.Generator) -> World:
         world = World(name=cfg.style, bounds=np.array(cfg.bounds), start=np.array(cfg.start),
                       goal=np.array(cfg.goal), goal_radius=cfg.goal_radius, cylinders=cylinders)
         if is_solvable(world, cfg.drone_radius, cfg.grid_resolution):
-            return world
+            return _add_movers(cfg, world, rng) if cfg.moving else world
         reason = (f"no collision-free path for a drone of radius {cfg.drone_radius} m "
                   f"({len(xy)} cylinders)")
     raise WorldError(f"style {cfg.style!r}: {reason} after {cfg.max_attempts} attempts")
+
+
+def _add_movers(cfg: WorldConfig, world: World, rng: np.random.Generator) -> World:
+    """``cfg.moving`` cylinders at random places in the obstacle region (clear of start, goal and the static
+    cylinders at t = 0), heading uniform, speed ``cfg.moving_speed``. Solvability ignores them (they move)."""
+    x0, y0, x1, y1 = cfg.obstacle_region
+    out = []
+    for _ in range(200 * cfg.moving):
+        if len(out) == cfg.moving:
+            break
+        p = rng.uniform((x0, y0), (x1, y1))
+        far = min(np.hypot(*(p - world.start[:2])), np.hypot(*(p - world.goal[:2]))) > cfg.radius + 2.0
+        if far and world.clearance(p)[0] > cfg.radius + cfg.min_spacing:
+            a = rng.uniform(-np.pi, np.pi)
+            out.append([p[0], p[1], cfg.radius, cfg.height,
+                        cfg.moving_speed * np.cos(a), cfg.moving_speed * np.sin(a)])
+    if len(out) < cfg.moving:
+        raise WorldError(f"could not place {cfg.moving} moving cylinders in {cfg.obstacle_region}")
+    return world.replace(movers=np.array(out))
 
 
 @functools.lru_cache(maxsize=1)

@@ -150,6 +150,8 @@ class World:
         goal_radius: m, arrival distance.
         cylinders: (K, 4) float64, columns x, y, radius, height (m); standing on the floor.
         meshes: convex mesh obstacles.
+        movers: (M, 6) float64, moving cylinders: x, y (m, initial), radius, height (m), vx, vy (m/s);
+            they move at constant velocity and bounce off the arena bounds.
     """
 
     name: str
@@ -159,6 +161,7 @@ class World:
     goal_radius: float
     cylinders: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
     meshes: tuple[MeshObstacle, ...] = ()
+    movers: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str):
@@ -204,6 +207,16 @@ class World:
         object.__setattr__(self, "goal_radius", gr)
         object.__setattr__(self, "cylinders", _frozen(cyl))
         object.__setattr__(self, "meshes", meshes)
+        mov = np.array(self.movers, dtype=np.float64)
+        if mov.size == 0:
+            mov = np.zeros((0, 6))
+        if mov.ndim != 2 or mov.shape[1] != 6:
+            raise WorldError(f"movers must be (M, 6) [x, y, radius, height, vx, vy], got {mov.shape}")
+        if not np.all(np.isfinite(mov)):
+            raise WorldError("movers must be finite")
+        if np.any(mov[:, 2:4] <= 0.0):
+            raise WorldError("movers need radius > 0 and height > 0")
+        object.__setattr__(self, "movers", _frozen(mov))
         for what, p in (("start", start), ("goal", goal)):
             inside = np.hypot(cyl[:, 0] - p[0], cyl[:, 1] - p[1]) < cyl[:, 2]
             if np.any(inside):
@@ -267,6 +280,7 @@ class World:
         return (self.name == other.name and np.array_equal(self.bounds, other.bounds)
                 and np.array_equal(self.start, other.start) and np.array_equal(self.goal, other.goal)
                 and self.goal_radius == other.goal_radius
-                and np.array_equal(self.cylinders, other.cylinders) and self.meshes == other.meshes)
+                and np.array_equal(self.cylinders, other.cylinders) and self.meshes == other.meshes
+                and np.array_equal(self.movers, other.movers))
 
     __hash__ = None  # type: ignore[assignment]

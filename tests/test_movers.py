@@ -1,0 +1,65 @@
+"""Moving cylinders: data, files, kinematics (bounce), collisions and range rays."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drone_nav import task
+from drone_nav.baseline import BaselinePilot
+from drone_nav.config.env import EnvConfig
+from drone_nav.config.world import WorldConfig
+from drone_nav.envs.core import NavCore
+from drone_nav.flights import fly
+from drone_nav.world import World, WorldFileError, generate, load_world, save_world
+
+
+def _world(movers: list[tuple[float, ...]]) -> World:
+    return World(name="movers", bounds=np.array([-5.0, -5.0, 15.0, 15.0]), start=np.array([0.0, 0.0, 1.0]),
+                 goal=np.array([10.0, 10.0, 1.0]), goal_radius=0.5, movers=np.array(movers, dtype=float))
+
+
+def test_generated_movers_round_trip_json_and_refuse_text(tmp_path: Path) -> None:
+    w = generate(WorldConfig(moving=3, moving_speed=1.5), np.random.default_rng(0))
+    assert w.movers.shape == (3, 6)
+    np.testing.assert_allclose(np.hypot(w.movers[:, 4], w.movers[:, 5]), 1.5)
+    save_world(w, tmp_path / "w.json")
+    assert load_world(tmp_path / "w.json") == w
+    with pytest.raises(WorldFileError, match="moving"):
+        save_world(w, tmp_path / "w.txt")
+
+
+def test_movers_move_and_bounce_inside_the_bounds() -> None:
+    core = NavCore(_world([(12.0, 12.0, 0.3, 3.0, 2.0, 1.0)]), 1, seed=0)
+    core.reset()
+    xs = []
+    for _ in range(200):
+        core.step(np.zeros((1, 2)))
+        xs.append(core._movers[0, 0, :2].copy())
+    xs = np.array(xs)
+    assert xs[:, 0].max() <= 15.0 - 0.3 + 1e-9 and xs[:, 1].max() <= 15.0 - 0.3 + 1e-9
+    assert np.any(np.diff(xs[:, 0]) < 0) and np.any(np.diff(xs[:, 1]) < 0)  # bounced back on both axes
+    mocap = core.sim.batch.bind("mocap_pos")[0, core.wm.mover_mocap[0]]
+    np.testing.assert_allclose(mocap[:2], xs[-1])
+
+
+def test_a_mover_hits_a_hovering_drone_and_rays_see_it() -> None:
+    cfg = EnvConfig(obs_mode="ranger", n_rays=4, ray_range=6.0, start_noise=0.0)
+    core = NavCore(_world([(5.0, 0.0, 0.3, 3.0, -2.0, 0.0)]), 1, env_cfg=cfg, seed=0)
+    obs = core.reset()
+    assert obs[0, 4] == pytest.approx((5.0 - 0.3) / 6.0, abs=1e-6)  # ray 0 points along +x
+    for _ in range(200):
+        obs, _, _, code = core.step(np.zeros((1, 2)))
+        if code[0] != task.RUNNING:
+            break
+    assert code[0] == task.COLLISION
+    assert core.clearance()[0] < 0.05
+
+
+def test_flights_record_the_movers() -> None:
+    core = NavCore(generate(WorldConfig(moving=2), np.random.default_rng(1)), 2, seed=0)
+    f = fly(core, BaselinePilot())
+    assert f.mocap.shape[:3] == (2, f.pos.shape[1], 2)
+    assert not np.allclose(f.mocap[0, 0], f.mocap[0, -1])
