@@ -116,61 +116,44 @@ def _byte_ptr(builder: ir.IRBuilder, base: ir.Value, off: ir.Value) -> ir.Value:
     return builder.gep(builder.bitcast(base, ir.IntType(8).as_pointer()), [off])
 
 
-@intrinsic
-def _deref_f64p(typingctx, base, off):
-    """*(double**)(base + off): a pointer field of a struct."""
-    sig = types.CPointer(types.float64)(types.voidptr, types.intp)
+def _pointer_loader(nb_type: types.Type, ir_type: ir.Type, doc: str) -> Any:
+    """An intrinsic ``f(base, off) -> *(T**)(base + off)``: the pointer stored in a struct field."""
 
-    def codegen(context, builder, signature, args):
-        p = _byte_ptr(builder, args[0], args[1])
-        return builder.load(builder.bitcast(p, ir.DoubleType().as_pointer().as_pointer()))
+    @intrinsic
+    def load(typingctx, base, off):
+        sig = types.CPointer(nb_type)(types.voidptr, types.intp)
 
-    return sig, codegen
+        def codegen(context, builder, signature, args):
+            p = _byte_ptr(builder, args[0], args[1])
+            return builder.load(builder.bitcast(p, ir_type.as_pointer().as_pointer()))
 
+        return sig, codegen
 
-@intrinsic
-def _deref_i32p(typingctx, base, off):
-    """*(int**)(base + off)."""
-    sig = types.CPointer(types.int32)(types.voidptr, types.intp)
-
-    def codegen(context, builder, signature, args):
-        p = _byte_ptr(builder, args[0], args[1])
-        return builder.load(builder.bitcast(p, ir.IntType(32).as_pointer().as_pointer()))
-
-    return sig, codegen
+    load.__doc__ = doc
+    return load
 
 
-@intrinsic
-def _field_f64(typingctx, base, off):
-    """(double*)(base + off): a double stored in a struct."""
-    sig = types.CPointer(types.float64)(types.voidptr, types.intp)
+def _field_address(nb_type: types.Type, ir_type: ir.Type, doc: str) -> Any:
+    """An intrinsic ``f(base, off) -> (T*)(base + off)``: the address of a value stored in a struct."""
 
-    def codegen(context, builder, signature, args):
-        return builder.bitcast(_byte_ptr(builder, args[0], args[1]), ir.DoubleType().as_pointer())
+    @intrinsic
+    def address(typingctx, base, off):
+        sig = types.CPointer(nb_type)(types.voidptr, types.intp)
 
-    return sig, codegen
+        def codegen(context, builder, signature, args):
+            return builder.bitcast(_byte_ptr(builder, args[0], args[1]), ir_type.as_pointer())
 
+        return sig, codegen
 
-@intrinsic
-def _field_i64(typingctx, base, off):
-    """(int64*)(base + off)."""
-    sig = types.CPointer(types.int64)(types.voidptr, types.intp)
-
-    def codegen(context, builder, signature, args):
-        return builder.bitcast(_byte_ptr(builder, args[0], args[1]), ir.IntType(64).as_pointer())
-
-    return sig, codegen
+    address.__doc__ = doc
+    return address
 
 
-@intrinsic
-def _field_i32(typingctx, base, off):
-    """(int*)(base + off)."""
-    sig = types.CPointer(types.int32)(types.voidptr, types.intp)
-
-    def codegen(context, builder, signature, args):
-        return builder.bitcast(_byte_ptr(builder, args[0], args[1]), ir.IntType(32).as_pointer())
-
-    return sig, codegen
+_deref_f64p = _pointer_loader(types.float64, ir.DoubleType(), "*(double**)(base + off)")
+_deref_i32p = _pointer_loader(types.int32, ir.IntType(32), "*(int**)(base + off)")
+_field_f64 = _field_address(types.float64, ir.DoubleType(), "(double*)(base + off)")
+_field_i64 = _field_address(types.int64, ir.IntType(64), "(int64*)(base + off)")
+_field_i32 = _field_address(types.int32, ir.IntType(32), "(int*)(base + off)")
 
 
 def _cache_dir() -> str:

@@ -35,6 +35,22 @@ def _vector(value: object, n: int, what: str) -> np.ndarray:
     return _frozen(a)
 
 
+def _cylinder_rows(value: object, ncol: int, what: str, columns: str) -> np.ndarray:
+    """(K, ncol) float64 rows whose columns 2-3 (radius, height) must be > 0; errors name the row."""
+    a = np.array(value, dtype=np.float64)
+    if a.size == 0:
+        a = np.zeros((0, ncol))
+    if a.ndim != 2 or a.shape[1] != ncol:
+        raise WorldError(f"{what}s must be (K, {ncol}) {columns}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        bad = int(np.argwhere(~np.all(np.isfinite(a), axis=1))[0, 0])
+        raise WorldError(f"{what} {bad} is not finite: {a[bad].tolist()}")
+    if np.any(a[:, 2:4] <= 0.0):
+        bad = int(np.argwhere(np.any(a[:, 2:4] <= 0.0, axis=1))[0, 0])
+        raise WorldError(f"{what} {bad} needs radius > 0 and height > 0, got {a[bad].tolist()}")
+    return a
+
+
 def convex_hull_2d(points: np.ndarray) -> np.ndarray:
     """Counter-clockwise convex hull (Andrew's monotone chain).
 
@@ -178,17 +194,7 @@ class World:
         gr = float(self.goal_radius)
         if not (np.isfinite(gr) and gr > 0.0):
             raise WorldError(f"goal_radius must be a finite number > 0, got {self.goal_radius!r}")
-        cyl = np.array(self.cylinders, dtype=np.float64)
-        if cyl.size == 0:
-            cyl = np.zeros((0, 4))
-        if cyl.ndim != 2 or cyl.shape[1] != 4:
-            raise WorldError(f"cylinders must be (K, 4) [x, y, radius, height], got {cyl.shape}")
-        if not np.all(np.isfinite(cyl)):
-            bad = int(np.argwhere(~np.all(np.isfinite(cyl), axis=1))[0, 0])
-            raise WorldError(f"cylinder {bad} is not finite: {cyl[bad].tolist()}")
-        if np.any(cyl[:, 2:] <= 0.0):
-            bad = int(np.argwhere(np.any(cyl[:, 2:] <= 0.0, axis=1))[0, 0])
-            raise WorldError(f"cylinder {bad} needs radius > 0 and height > 0, got {cyl[bad].tolist()}")
+        cyl = _cylinder_rows(self.cylinders, 4, "cylinder", "[x, y, radius, height]")
         outside = ((cyl[:, 0] < bounds[0]) | (cyl[:, 0] > bounds[2])
                    | (cyl[:, 1] < bounds[1]) | (cyl[:, 1] > bounds[3]))
         if np.any(outside):
@@ -207,15 +213,7 @@ class World:
         object.__setattr__(self, "goal_radius", gr)
         object.__setattr__(self, "cylinders", _frozen(cyl))
         object.__setattr__(self, "meshes", meshes)
-        mov = np.array(self.movers, dtype=np.float64)
-        if mov.size == 0:
-            mov = np.zeros((0, 6))
-        if mov.ndim != 2 or mov.shape[1] != 6:
-            raise WorldError(f"movers must be (M, 6) [x, y, radius, height, vx, vy], got {mov.shape}")
-        if not np.all(np.isfinite(mov)):
-            raise WorldError("movers must be finite")
-        if np.any(mov[:, 2:4] <= 0.0):
-            raise WorldError("movers need radius > 0 and height > 0")
+        mov = _cylinder_rows(self.movers, 6, "mover", "[x, y, radius, height, vx, vy]")
         object.__setattr__(self, "movers", _frozen(mov))
         for what, p in (("start", start), ("goal", goal)):
             inside = np.hypot(cyl[:, 0] - p[0], cyl[:, 1] - p[1]) < cyl[:, 2]
