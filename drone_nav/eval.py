@@ -43,6 +43,8 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     ap.add_argument("--seed", type=int, default=0, help="seed of the start perturbations")
     ap.add_argument("--start-noise", type=float, default=None, help="start perturbation, +-m per axis")
     ap.add_argument("--max-steps", type=int, default=None, help="control steps per episode (default: config)")
+    ap.add_argument("--latency", type=float, default=None,
+                    help="observation and action latency, s each (rounded to 20 ms control periods)")
     ap.add_argument("--json", type=Path, help="write the metrics here (schema: docs/eval.md)")
     ap.add_argument("--plot", type=Path, help="Figure 12/13b-style plot of the first world (PNG)")
     ap.add_argument("--video", type=Path, help="MP4 of episode 0 of the first world (chase + top views)")
@@ -152,6 +154,9 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         changes["start_noise"] = args.start_noise
     if args.max_steps is not None:
         changes["max_episode_steps"] = args.max_steps
+    if args.latency is not None:
+        lat = (args.latency, args.latency)
+        changes["randomization"] = dataclasses.replace(env_cfg.randomization, obs_latency=lat, action_latency=lat)
     env_cfg = dataclasses.replace(env_cfg, **changes)
     worlds = _worlds(args, fallback)
     from drone_nav.config import AirframeConfig
