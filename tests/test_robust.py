@@ -89,3 +89,22 @@ def test_bad_randomisation_is_refused() -> None:
         RandomizationConfig(obs_latency=(0.05, 0.01))
     with pytest.raises(ConfigError, match="mass"):
         RandomizationConfig(mass=1.5)
+
+
+def test_partial_reset_leaves_other_delay_lines_alone() -> None:
+    cfg = EnvConfig(start_noise=0.0, randomization=RandomizationConfig(obs_latency=(0.04, 0.04)))
+    core = NavCore(EMPTY, 2, env_cfg=cfg, seed=0)
+    core.reset()
+    acts = _actions(2, 12)
+    for a in acts[:10]:
+        seen, *_ = core.step(a)
+    after_reset = core.reset(np.array([1]))
+    np.testing.assert_array_equal(after_reset[0], seen[0])  # env 0 sees exactly what it saw
+    np.testing.assert_array_equal(after_reset[1], core.observe()[1])  # env 1 restarts from its reset state
+    twin = NavCore(EMPTY, 2, env_cfg=cfg, seed=0)
+    twin.reset()
+    for a in acts[:12]:
+        ref, *_ = twin.step(a)
+    for a in acts[10:12]:
+        seen, *_ = core.step(a)
+    np.testing.assert_array_equal(seen[0], ref[0])  # env 0's delay line was not shifted by the reset

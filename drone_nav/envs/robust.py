@@ -83,7 +83,9 @@ class Perturbations:
     def observe(self, obs: np.ndarray, rng: np.random.Generator, fresh: np.ndarray | None = None) -> np.ndarray:
         """What the policy sees (N, D) given the true observations ``obs``: held, noisy and delayed.
 
-        ``fresh`` marks environments that were just reset (their buffers restart from ``obs``).
+        Called after each control step (``fresh`` None: every environment's sensors and buffers
+        advance), or after a reset with ``fresh`` marking the environments that restarted: only those
+        restart their sensors and buffers from ``obs``; the others are returned as they were.
         """
         c = self.cfg
         n = len(obs)
@@ -94,17 +96,17 @@ class Perturbations:
             o[:, 2:4] += rng.normal(0.0, c.noise_vel, (n, 2))
         if c.noise_range > 0 and o.shape[1] > 4:
             o[:, 4:] = np.clip(o[:, 4:] + rng.normal(0.0, c.noise_range, (n, o.shape[1] - 4)), 0.0, 1.0)
-        # Asynchronous sensors: a group refreshes only on its own ticks.
-        tick = (self.t[:, None] + self.phase) % self.periods[None, :] == 0  # (N, 3)
         if fresh is not None:
-            tick[fresh] = True
-        for g, sl in enumerate((slice(0, 2), slice(2, 4), slice(4, None))):
-            rows = tick[:, g]
-            self.held[rows, sl] = o[rows, sl]
-        self.obs_buf = np.roll(self.obs_buf, 1, axis=1)
-        self.obs_buf[:, 0] = self.held
-        if fresh is not None:
+            self.held[fresh] = o[fresh]
             self.obs_buf[fresh] = self.held[fresh, None, :]
+        else:
+            # Asynchronous sensors: a group refreshes only on its own ticks.
+            tick = (self.t[:, None] + self.phase) % self.periods[None, :] == 0  # (N, 3)
+            for g, sl in enumerate((slice(0, 2), slice(2, 4), slice(4, None))):
+                rows = tick[:, g]
+                self.held[rows, sl] = o[rows, sl]
+            self.obs_buf = np.roll(self.obs_buf, 1, axis=1)
+            self.obs_buf[:, 0] = self.held
         return self.obs_buf[np.arange(n), np.minimum(self.k_obs, self.hist - 1)].copy()
 
     def advance(self) -> None:
