@@ -68,7 +68,7 @@ def main() -> int:
     cfg = DroneConfig()
     model = build_airframe_model(cfg)
     m_total = float(model.body_subtreemass[model.body(names.BODY).id])
-    w_hover = math.sqrt(m_total * cfg.sim.gravity / (4.0 * cfg.airframe.kf))
+    w_hover = cfg.airframe.hover_omega(cfg.sim.gravity, m_total)
     rows: list[str] = []
     ok_all = True
 

@@ -17,7 +17,6 @@ from typing import Any
 
 import mujoco
 import numba
-import numpy as np
 from llvmlite import ir
 from mujoco.introspect import ast_nodes, structs
 from numba import types
@@ -236,7 +235,3 @@ def installed() -> bool:
     except (TypeError, ctypes.ArgumentError):
         return False
 
-
-def state_view(d: mujoco.MjData) -> np.ndarray:
-    """The controller state vector of one simulation, (STATE_SIZE,) view of ``d.userdata``."""
-    return d.userdata[: L.STATE_SIZE]
