@@ -45,6 +45,10 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     ap.add_argument("--max-steps", type=int, default=None, help="control steps per episode (default: config)")
     ap.add_argument("--latency", type=float, default=None,
                     help="observation and action latency, s each (rounded to 20 ms control periods)")
+    ap.add_argument("--randomize", action="store_true",
+                    help="keep the checkpoint's training randomisation (default: the nominal drone, exact sensors)")
+    ap.add_argument("--hold", type=float, default=0.0,
+                    help="keep flying this long (s) after arrival and report the goal overshoot")
     ap.add_argument("--json", type=Path, help="write the metrics here (schema: docs/eval.md)")
     ap.add_argument("--plot", type=Path, help="Figure 12/13b-style plot of the first world (PNG)")
     ap.add_argument("--video", type=Path, help="MP4 of episode 0 of the first world (chase + top views)")
@@ -54,6 +58,8 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
         ap.error("give --checkpoint and/or --baseline pid")
     if args.episodes < 1:
         ap.error("--episodes must be >= 1")
+    if not args.hold >= 0.0:
+        ap.error("--hold must be >= 0 s")
     if sum(x is not None for x in (args.layout, args.style, args.suite)) > 1:
         ap.error("give at most one of --layout, --style, --suite")
     return args
@@ -101,7 +107,11 @@ def _overall(rows: list[dict[str, Any]]) -> dict[str, Any]:
             "mean_time_to_goal_s": wavg("mean_time_to_goal_s"), "max_speed_mps": max(r["max_speed_mps"] for r in rows),
             "mean_speed_mps": wavg("mean_speed_mps"), "mean_path_length_m": wavg("mean_path_length_m"),
             "mean_energy_proxy": wavg("mean_energy_proxy"), "min_clearance_m": min(r["min_clearance_m"] for r in rows),
-            "time_over_bound": wavg("time_over_bound")}
+            "time_over_bound": wavg("time_over_bound"),
+            **({"mean_overshoot_m": wavg("mean_overshoot_m"),
+                "max_overshoot_m": max((r["max_overshoot_m"] for r in rows if r["max_overshoot_m"] is not None),
+                                       default=None),
+                "hold_collision_rate": wavg("hold_collision_rate")} if "mean_overshoot_m" in rows[0] else {})}
 
 
 def _table(label: str, rows: list[dict[str, Any]], overall: dict[str, Any]) -> str:
@@ -114,7 +124,9 @@ def _table(label: str, rows: list[dict[str, Any]], overall: dict[str, Any]) -> s
         lines.append(f"{r['name'][:27]:<28}{r['episodes']:>5}{f(r['success_rate']):>9}{f(r['collision_rate']):>9}"
                      f"{f(r['timeout_rate']):>9}{f(r['mean_time_to_goal_s']):>10}{f(r['max_speed_mps'], '.1f'):>7}"
                      f"{f(r['mean_speed_mps'], '.1f'):>8}{f(r['mean_path_length_m'], '.1f'):>8}"
-                     f"{f(r['min_clearance_m']):>9}")
+                     f"{f(r['min_clearance_m']):>9}"
+                     + (f"   overshoot mean {f(r['mean_overshoot_m'])} m, max {f(r['max_overshoot_m'])} m"
+                        if "mean_overshoot_m" in r else ""))
     return "\n".join(lines)
 
 
@@ -128,7 +140,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
 
     from drone_nav.baseline import BaselinePilot
     from drone_nav.config.baseline import BaselineConfig
-    from drone_nav.config.env import EnvConfig
+    from drone_nav.config.env import EnvConfig, RandomizationConfig
     from drone_nav.envs.core import NavCore
     from drone_nav.flights import fly, summarize
     from drone_nav.world import default_world, path_length_lower_bound
@@ -150,13 +162,16 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         pilots["baseline"] = BaselinePilot(bcfg)
         meta["baseline"] = dataclasses.asdict(bcfg)
     changes: dict[str, Any] = {}
+    if not args.randomize:
+        changes["randomization"] = RandomizationConfig()
     if args.start_noise is not None:
         changes["start_noise"] = args.start_noise
     if args.max_steps is not None:
         changes["max_episode_steps"] = args.max_steps
     if args.latency is not None:
         lat = (args.latency, args.latency)
-        changes["randomization"] = dataclasses.replace(env_cfg.randomization, obs_latency=lat, action_latency=lat)
+        changes["randomization"] = dataclasses.replace(changes.get("randomization", env_cfg.randomization),
+                                                       obs_latency=lat, action_latency=lat)
     env_cfg = dataclasses.replace(env_cfg, **changes)
     worlds = _worlds(args, fallback)
     from drone_nav.config import AirframeConfig
@@ -170,7 +185,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         rows = []
         for wi, world in enumerate(worlds):
             core = NavCore(world, args.episodes, env_cfg=env_cfg, seed=args.seed)
-            flights = fly(core, pilot)
+            flights = fly(core, pilot, hold_steps=round(args.hold * core.drone_cfg.controller.velocity_hz))
             row = summarize(flights, world.name, footprint)
             # Minimum-time bound: shortest collision-free path for the footprint / Max_speed (Eq. 16).
             length = path_length_lower_bound(world.replace(start=flights.pos[0, 0].copy()), footprint)

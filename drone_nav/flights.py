@@ -54,10 +54,22 @@ class Flights:
     """Control period, s."""
     worlds: list
     """The N episodes' worlds."""
+    hold_pos: np.ndarray | None = None
+    """(N, H + 1, 3) m: positions while the pilot keeps flying for H control steps after arriving
+    (index 0 = the arrival state; only rows of arrived episodes are meaningful), or None without a hold."""
+    hold_collision: np.ndarray | None = None
+    """(N,) bool: the drone hit something (or the floor) during the hold."""
 
 
-def fly(core: NavCore, pilot: Pilot) -> Flights:
-    """Fly one episode in each environment of ``core`` (reset first) and record it."""
+def fly(core: NavCore, pilot: Pilot, hold_steps: int = 0) -> Flights:
+    """Fly one episode in each environment of ``core`` (reset first) and record it.
+
+    ``hold_steps`` > 0: a drone that arrives keeps flying under its pilot, towards the same goal, for that
+    many more control steps (its episode record still ends at arrival); :attr:`Flights.hold_pos` records
+    those positions, from which :func:`episode_metrics` measures the goal overshoot.
+    """
+    if hold_steps < 0:
+        raise ValueError(f"hold_steps must be >= 0, got {hold_steps}")
     n = core.nsim
     obs = core.reset()
     pilot.reset(core, np.arange(n))
@@ -75,11 +87,21 @@ def fly(core: NavCore, pilot: Pilot) -> Flights:
     steps = np.zeros(n, dtype=np.int64)
     outcome = np.zeros(n, dtype=np.int64)
     returns = np.zeros(n)
+    hold_pos = np.zeros((n, hold_steps + 1, 3)) if hold_steps else None
+    hold_collision = np.zeros(n, dtype=bool)
+    hold_k = np.zeros(n, dtype=np.int64)  # hold steps flown
+    holding = np.zeros(n, dtype=bool)
     t = 0
-    while not done.all() and t < tmax:
+    while (not done.all() or holding.any()) and t < tmax + hold_steps:
         action = np.asarray(pilot(core, obs), dtype=np.float64)
-        action[done] = 0.0  # finished drones hover; their records are frozen below
+        action[done & ~holding] = 0.0  # finished drones hover; their records are frozen below
         obs, reward, _, code = core.step(action)
+        if holding.any():
+            h = np.flatnonzero(holding)
+            hold_k[h] += 1
+            hold_pos[h, hold_k[h]] = core.sim.pos[h]  # type: ignore[index]
+            hold_collision[h] |= code[h] == task.COLLISION
+            holding[h[(hold_k[h] >= hold_steps) | hold_collision[h]]] = False
         t += 1
         live = ~done
         cmd[live, t - 1] = np.clip(action[live], -1, 1) * core.env_cfg.max_command_speed
@@ -90,14 +112,21 @@ def fly(core: NavCore, pilot: Pilot) -> Flights:
         steps[ended] = t
         outcome[ended] = code[ended]
         done |= ended
-    t_end = t
+        if hold_steps:
+            arrived = ended & (code == task.ARRIVED)
+            holding |= arrived
+            hold_pos[arrived, 0] = core.sim.pos[arrived]  # type: ignore[index]
+    t_end = int(steps.max()) if done.all() else t
+    if hold_pos is not None:  # a hold cut short by a collision keeps its last position
+        for i in range(n):
+            hold_pos[i, hold_k[i] + 1:] = hold_pos[i, hold_k[i]]
     for arr in (pos, vel, qpos, mocap):
         for i in range(n):
             arr[i, steps[i] + 1:t_end + 1] = arr[i, steps[i]]
     return Flights(pos=pos[:, :t_end + 1], vel=vel[:, :t_end + 1], cmd=cmd[:, :t_end + 1], qpos=qpos[:, :t_end + 1],
                    mocap=mocap[:, :t_end + 1],
                    steps=steps, outcome=outcome, returns=returns, dt=1.0 / core.drone_cfg.controller.velocity_hz,
-                   worlds=list(core.worlds))
+                   worlds=list(core.worlds), hold_pos=hold_pos, hold_collision=hold_collision if hold_steps else None)
 
 
 def episode_metrics(f: Flights, i: int, footprint: float) -> dict[str, float | str | bool]:
@@ -105,6 +134,10 @@ def episode_metrics(f: Flights, i: int, footprint: float) -> dict[str, float | s
 
     ``min_clearance_m``: smallest horizontal distance from the drone's centre to an obstacle surface
     minus the ``footprint`` radius (m); <= 0 means the footprint touched.
+    With a hold (:func:`fly` ``hold_steps``), an arrived episode also gets ``overshoot_m``: the farthest
+    the drone got past the goal along its arrival direction (horizontal velocity at arrival), m, >= 0;
+    ``hold_max_distance_m``: its largest horizontal distance from the goal during the hold;
+    ``hold_final_distance_m``: the distance at the hold's end; ``hold_collision``.
     """
     k = int(f.steps[i])
     p = f.pos[i, :k + 1]
@@ -123,7 +156,20 @@ def episode_metrics(f: Flights, i: int, footprint: float) -> dict[str, float | s
         "energy_proxy": energy,
         "min_clearance_m": float(clearance.min() - footprint) if np.isfinite(clearance.min()) else float("inf"),
         "return": float(f.returns[i]),
+        **(_hold_metrics(f, i) if f.hold_pos is not None and code == task.ARRIVED else {}),
     }
+
+
+def _hold_metrics(f: Flights, i: int) -> dict[str, float | bool]:
+    goal = np.asarray(f.worlds[i].goal, dtype=float)[:2]
+    k = int(f.steps[i])
+    v = f.vel[i, k, :2]
+    along = v / np.linalg.norm(v) if np.linalg.norm(v) > 1e-6 else (goal - f.pos[i, 0, :2]) / max(
+        float(np.linalg.norm(goal - f.pos[i, 0, :2])), 1e-9)
+    rel = f.hold_pos[i, :, :2] - goal  # type: ignore[index]
+    dist = np.linalg.norm(rel, axis=1)
+    return {"overshoot_m": float(max(0.0, float((rel @ along).max()))), "hold_max_distance_m": float(dist.max()),
+            "hold_final_distance_m": float(dist[-1]), "hold_collision": bool(f.hold_collision[i])}  # type: ignore[index]
 
 
 def summarize(f: Flights, name: str, footprint: float) -> dict[str, object]:
@@ -149,5 +195,10 @@ def summarize(f: Flights, name: str, footprint: float) -> dict[str, object]:
         "mean_energy_proxy": mean("energy_proxy", eps),
         "min_clearance_m": min(float(e["min_clearance_m"]) for e in eps),
         "mean_return": float(np.mean([e["return"] for e in eps])),
+        **({"hold_s": (f.hold_pos.shape[1] - 1) * f.dt, "mean_overshoot_m": mean("overshoot_m", ok),
+            "max_overshoot_m": max((float(e["overshoot_m"]) for e in ok), default=None),
+            "mean_hold_final_distance_m": mean("hold_final_distance_m", ok),
+            "hold_collision_rate": (sum(bool(e["hold_collision"]) for e in ok) / len(ok)) if ok else None}
+           if f.hold_pos is not None else {}),
         "episodes_detail": eps,
     }

@@ -62,6 +62,27 @@ def test_baseline_reaches_the_goal_at_its_speed_limit() -> None:
     assert s["mean_time_to_goal_s"] > 14.1 / 3.2
 
 
+def test_hold_after_arrival_measures_overshoot_without_changing_the_episode() -> None:
+    plain = fly(NavCore(default_world(), 4, seed=5), BaselinePilot(BaselineConfig(speed=3.0)))
+    held = fly(NavCore(default_world(), 4, seed=5), BaselinePilot(BaselineConfig(speed=3.0)), hold_steps=50)
+    np.testing.assert_array_equal(plain.steps, held.steps)
+    np.testing.assert_array_equal(plain.outcome, held.outcome)
+    np.testing.assert_array_equal(plain.pos, held.pos)  # the episode record still ends at arrival
+    assert held.hold_pos is not None and held.hold_pos.shape == (4, 51, 3)
+    k = held.steps
+    np.testing.assert_array_equal(held.hold_pos[:, 0], held.pos[np.arange(4), k])
+    assert not np.allclose(held.hold_pos[:, -1], held.hold_pos[:, 0])  # it kept flying
+    s = summarize(held, "default", 0.3555)
+    assert s["hold_s"] == pytest.approx(1.0) and s["hold_collision_rate"] == 0.0
+    # The planner keeps tracking its path's end point: it passes the goal radius and stops just beyond it.
+    for e in s["episodes_detail"]:
+        assert 0.0 <= e["overshoot_m"] <= e["hold_max_distance_m"] < 1.5
+    goal = default_world().goal[:2]
+    far = np.linalg.norm(held.hold_pos[:, :, :2] - goal, axis=2).max(axis=1)
+    np.testing.assert_allclose([e["hold_max_distance_m"] for e in s["episodes_detail"]], far)
+    assert "overshoot_m" not in summarize(plain, "default", 0.3555)["episodes_detail"][0]
+
+
 def test_eval_cli_policy_and_baseline_side_by_side(checkpoint: Path, tmp_path: Path) -> None:
     out, png = tmp_path / "m.json", tmp_path / "fig.png"
     doc = eval_main(["--checkpoint", str(checkpoint), "--baseline", "pid", "--episodes", "3",
