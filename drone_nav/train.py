@@ -24,6 +24,7 @@ from typing import Any, Literal
 import numpy as np
 import torch
 import tyro
+from torchrl.data import Bounded
 from tqdm import tqdm
 
 from drone_nav import task
@@ -34,6 +35,7 @@ from drone_nav.config.world import WORLD_STYLES, WorldConfig
 from drone_nav.envs.core import MixedWorlds, NavCore
 from drone_nav.rl import ppo
 from drone_nav.rl.checkpoint import load_checkpoint, save_checkpoint, world_description
+from drone_nav.rl.collection import LocalCollection, WorkerLostError
 from drone_nav.rl.evaluate import EvalResult, evaluate
 from drone_nav.rl.models import make_actor, make_critic
 from drone_nav.rl.policy import PolicyPilot
@@ -76,6 +78,20 @@ class TrainArgs:
     """Stop once the deterministic evaluation success rate reaches this fraction (e.g. 0.95)."""
     progress: bool = True
     """Show the tqdm progress bar."""
+    backend: Literal["local", "ray"] = "local"
+    """Where experience is collected: this process, or Ray workers through TorchRL's RayCollector."""
+    ray_address: str | None = None
+    """Ray cluster to join ('auto', 'host:6379', 'ray://host:10001'); default: start a local one."""
+    ray_workers: int = 2
+    """Ray workers (remote collectors); num_envs is split evenly over them."""
+    ray_cpus_per_worker: int = 1
+    """CPUs per Ray worker (also its MuJoCo batch threads)."""
+    ray_max_restarts: int = 2
+    """Replace dead Ray workers this many times before stopping (the run stays resumable)."""
+
+
+class TrainingStoppedError(RuntimeError):
+    """The run cannot go on (e.g. Ray workers lost); checkpoints/latest.pt holds every finished iteration."""
 
 
 # ---------------------------------------------------------------------------------------------- set-up helpers
@@ -174,7 +190,8 @@ METRIC_FIELDS = ["iteration", "frames", "time_s", "fps", "collect_s", "update_s"
                  "success", "collision", "out_of_bounds", "timeout", "loss_objective", "loss_critic",
                  "loss_entropy", "entropy", "lr", "action_std",
                  *[f"reward/{k}" for k in task.REWARD_TERMS],
-                 "eval_success", "eval_collision", "eval_timeout", "eval_return", "eval_time_to_goal"]
+                 "eval_success", "eval_collision", "eval_timeout", "eval_return", "eval_time_to_goal",
+                 "broadcast_s", "transfer_s", "policy_lag"]
 
 
 def open_metrics(path: Path, keep_iterations: int) -> tuple[Any, csv.DictWriter]:
@@ -246,15 +263,16 @@ def train(args: TrainArgs) -> dict[str, Any]:
     world = make_world(config["world_source"])
     # The world a checkpoint describes (eval's fallback): the training world, or the default world for a mix.
     shown = world if isinstance(world, World) else default_world()
+    backend = _backend_description(args)
     (run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
-    (run_dir / "config.json").write_text(json.dumps({**config, "world": world_description(shown)}, indent=2))
+    (run_dir / "config.json").write_text(json.dumps({**config, "world": world_description(shown),
+                                                     "backend": backend}, indent=2))
 
     torch.set_num_threads(cfg.torch_threads)
     torch.manual_seed(cfg.seed)
-    env = ppo.make_env(world, cfg.num_envs, env_cfg, cfg.seed, cfg.env_threads)
     eval_core = NavCore(world, cfg.eval_episodes, env_cfg=env_cfg, nthread=cfg.env_threads, seed=cfg.eval_seed)
     obs_dim = env_cfg.obs_dim
-    actor = make_actor(cfg, obs_dim, env.action_spec)
+    actor = make_actor(cfg, obs_dim, Bounded(low=-1.0, high=1.0, shape=(cfg.num_envs, 2), dtype=torch.float32))
     critic = make_critic(cfg, obs_dim)
     advantage = ppo.make_advantage(cfg, critic)
     loss_fn = ppo.make_loss(cfg, actor, critic)
@@ -272,9 +290,16 @@ def train(args: TrainArgs) -> dict[str, Any]:
         hist = ckpt["history"]
         returns, best_success = hist["returns"].tolist(), float(hist["best_success"])
         solved_s = hist.get("solved_s")
-    ppo.set_obs_norm(env, stats)
-    seeder = ppo.IterationSeeder(env, cfg.seed, start_iter)
-    collector = ppo.make_collector(env, actor, cfg, seeder)
+    if args.backend == "ray":
+        from drone_nav.rl.collection import RayCollection, RayOptions
+
+        opts = RayOptions(workers=args.ray_workers, address=args.ray_address,
+                          cpus_per_worker=args.ray_cpus_per_worker, max_restarts=args.ray_max_restarts)
+        collection: LocalCollection | RayCollection = RayCollection(config["world_source"], config["env"], cfg,
+                                                                    actor, opts)
+    else:
+        collection = LocalCollection(world, cfg, env_cfg, actor, start_iter)
+    collection.set_obs_stats(stats)
     if ckpt is not None:
         torch.set_rng_state(ckpt["rng"])  # (each iteration reseeds from (seed, iteration) anyway)
     metrics_file, metrics = open_metrics(run_dir / "metrics.csv", start_iter)
@@ -282,7 +307,6 @@ def train(args: TrainArgs) -> dict[str, Any]:
     last_eval: EvalResult | None = None
     bar = tqdm(total=cfg.iterations * cfg.frames_per_batch, initial=frames, unit="frame", unit_scale=True,
                dynamic_ncols=True, disable=not args.progress)
-    batches = iter(collector)
     done_here = 0  # iterations run by this invocation
     last = start_iter
 
@@ -297,7 +321,15 @@ def train(args: TrainArgs) -> dict[str, Any]:
     for it in range(start_iter, cfg.iterations):
         # ---- collect: every drone restarts (reseeded from (seed, it)), steps_per_env steps each
         t0 = time.perf_counter()
-        data = next(batches)  # (num_envs, steps_per_env)
+        try:
+            data = collection.next_batch(it)  # (num_envs, steps_per_env)
+        except WorkerLostError as err:
+            bar.close()
+            collection.shutdown()
+            metrics_file.close()
+            raise TrainingStoppedError(f"{err}. Nothing is lost: {run_dir / 'checkpoints' / 'latest.pt'} holds the "
+                                  f"first {it} iterations ({frames} frames); continue with "
+                                  f"python -m drone_nav.train --resume {run_dir}") from err
         t_collect = time.perf_counter() - t0
 
         # ---- advantage: GAE (lambda = 1: the paper's rewards-to-go minus V)
@@ -326,9 +358,9 @@ def train(args: TrainArgs) -> dict[str, Any]:
                 if k in out.keys():  # noqa: SIM118
                     logs[k].append(float(out[k].detach()))
         if stats is not None:  # running observation statistics, frozen during the next collection
-            norm = ppo.obs_norm(env)
-            stats.update(data["observation"].double() * norm.scale.double() + norm.loc.double())
-            ppo.set_obs_norm(env, stats)
+            loc, scale = collection.obs_norm()
+            stats.update(data["observation"].double() * scale.double() + loc.double())
+            collection.set_obs_stats(stats)
         t_update = time.perf_counter() - t1
         frames += cfg.frames_per_batch
         wall += t_collect + t_update
@@ -348,14 +380,17 @@ def train(args: TrainArgs) -> dict[str, Any]:
             **{k: (float(np.mean(v)) if v else float("nan")) for k, v in logs.items()},
             "lr": optimizer.param_groups[0]["lr"], "action_std": float(data["scale"].mean()),
             **{f"reward/{k}": _mean(flat["next", "reward_terms", k]) for k in task.REWARD_TERMS},
+            **{k: round(v, 4) for k, v in collection.last_timing.items() if k in ("broadcast_s", "transfer_s")},
         }
+        if "policy_version" in data.keys():  # noqa: SIM118 -- Ray: which weights collected this batch
+            row["policy_lag"] = int(it - data["policy_version"].min())
 
         # ---- evaluate: deterministic policy, eval_episodes fixed start perturbations
         final = it == cfg.iterations - 1 or (args.stop_after is not None and done_here + 1 >= args.stop_after)
         ev = None
         if final or (cfg.eval_every and (it + 1) % cfg.eval_every == 0):
-            norm = ppo.obs_norm(env)
-            pilot = PolicyPilot(actor, norm.loc.clone(), norm.scale.clone(), env_cfg, cfg)
+            loc, scale = collection.obs_norm()
+            pilot = PolicyPilot(actor, loc, scale, env_cfg, cfg)
             ev = last_eval = evaluate(eval_core, pilot, seed=cfg.eval_seed)
             row.update(eval_success=ev.success, eval_collision=ev.collision, eval_timeout=ev.timeout,
                        eval_return=ev.mean_return, eval_time_to_goal=ev.mean_time_to_goal)
@@ -385,21 +420,31 @@ def train(args: TrainArgs) -> dict[str, Any]:
             break
 
     bar.close()
-    collector.shutdown()
+    collection.shutdown()
     metrics_file.close()
     if writer is not None:
         writer.close()
     plot_reward_curve(returns, run_dir / "reward_curve.png")
     return {"run_dir": str(run_dir), "iterations": last, "frames": frames, "time_s": wall,
             "fps": frames / wall if wall else float("nan"), "best_success": best_success, "solved_s": solved_s,
-            "last_eval": last_eval.to_dict() if last_eval else None}
+            "last_eval": last_eval.to_dict() if last_eval else None, "backend": backend}
+
+
+def _backend_description(args: TrainArgs) -> dict[str, Any]:
+    if args.backend == "local":
+        return {"kind": "local"}
+    return {"kind": "ray", "address": args.ray_address, "workers": args.ray_workers,
+            "cpus_per_worker": args.ray_cpus_per_worker, "max_restarts": args.ray_max_restarts}
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     """CLI entry point (``argv`` defaults to ``sys.argv[1:]``); returns the run summary."""
     args = tyro.cli(TrainArgs, args=sys.argv[1:] if argv is None else argv,
                     description=__doc__.splitlines()[0])
-    summary = train(args)
+    try:
+        summary = train(args)
+    except TrainingStoppedError as err:
+        raise SystemExit(f"drone_nav.train stopped: {err}") from err
     print(json.dumps(summary, indent=2))
     return summary
 
