@@ -72,6 +72,9 @@ class TrainArgs:
     """Output directory (default runs/<timestamp>)."""
     resume: Path | None = None
     """Continue the run in this directory from checkpoints/latest.pt (its config wins)."""
+    init_from: Path | None = None
+    """Start a new run from this checkpoint's actor, critic and observation statistics (fine-tuning; the
+    network shapes must match). The optimiser and schedules start fresh."""
     stop_after: int | None = None
     """Stop this invocation after this many iterations (resume later with --resume)."""
     target_success: float | None = None
@@ -140,7 +143,8 @@ def make_world(source: dict[str, Any]) -> World | MixedWorlds:
     ``WorldConfig`` field) gives a new world of a random style and density every episode.
     """
     if source["kind"] == "mixed":
-        own = ("kind", "styles", "count_min", "count_max", "random_endpoints", "min_distance", "max_distance")
+        own = ("kind", "styles", "count_min", "count_max", "random_endpoints", "min_distance", "max_distance",
+               "moving_random")
         extra = {k: v for k, v in source.items() if k not in own}
         for k in ("bounds", "obstacle_region", "start", "goal"):
             if k in extra:
@@ -148,7 +152,7 @@ def make_world(source: dict[str, Any]) -> World | MixedWorlds:
         return MixedWorlds(WorldConfig(**extra), tuple(source.get("styles", WORLD_STYLES)),
                            int(source.get("count_min", 0)), int(source.get("count_max", WorldConfig().count)),
                            bool(source.get("random_endpoints", False)), float(source.get("min_distance", 8.0)),
-                           float(source.get("max_distance", 14.0)))
+                           float(source.get("max_distance", 14.0)), bool(source.get("moving_random", False)))
     if source["kind"] == "style":
         return generate(WorldConfig(style=source["style"]), np.random.default_rng(source["seed"]))
     if source["kind"] == "file":
@@ -191,7 +195,7 @@ METRIC_FIELDS = ["iteration", "frames", "time_s", "fps", "collect_s", "update_s"
                  "loss_entropy", "entropy", "lr", "action_std",
                  *[f"reward/{k}" for k in task.REWARD_TERMS],
                  "eval_success", "eval_collision", "eval_timeout", "eval_return", "eval_time_to_goal",
-                 "broadcast_s", "transfer_s", "policy_lag"]
+                 "broadcast_s", "transfer_s", "worker_collect_s", "policy_lag"]
 
 
 def open_metrics(path: Path, keep_iterations: int) -> tuple[Any, csv.DictWriter]:
@@ -257,6 +261,8 @@ def train(args: TrainArgs) -> dict[str, Any]:
             config["ppo"]["total_frames"] = args.total_frames
     else:
         config = resolve_config(args)
+        if args.init_from is not None:
+            config["init_from"] = str(args.init_from)
         run_dir = args.run_dir or Path("runs") / datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     cfg = PPOConfig.from_dict(config["ppo"])
     env_cfg = env_config_from_dict(config["env"])
@@ -280,6 +286,8 @@ def train(args: TrainArgs) -> dict[str, Any]:
     buffer = ppo.make_buffer(cfg)
     stats = ppo.RunningStats(obs_dim) if cfg.normalize_obs else None
     start_iter, frames, wall, returns, best_success, solved_s = 0, 0, 0.0, [], -1.0, None
+    if ckpt is None and args.init_from is not None:
+        _init_from(args.init_from, actor, critic, stats)
     if ckpt is not None:
         actor.load_state_dict(ckpt["actor"])
         critic.load_state_dict(ckpt["critic"])
@@ -380,7 +388,8 @@ def train(args: TrainArgs) -> dict[str, Any]:
             **{k: (float(np.mean(v)) if v else float("nan")) for k, v in logs.items()},
             "lr": optimizer.param_groups[0]["lr"], "action_std": float(data["scale"].mean()),
             **{f"reward/{k}": _mean(flat["next", "reward_terms", k]) for k in task.REWARD_TERMS},
-            **{k: round(v, 4) for k, v in collection.last_timing.items() if k in ("broadcast_s", "transfer_s")},
+            **{k: round(v, 4) for k, v in collection.last_timing.items()
+               if k in ("broadcast_s", "transfer_s", "worker_collect_s")},
         }
         if "policy_version" in data.keys():  # noqa: SIM118 -- Ray: which weights collected this batch
             row["policy_lag"] = int(it - data["policy_version"].min())
@@ -428,6 +437,18 @@ def train(args: TrainArgs) -> dict[str, Any]:
     return {"run_dir": str(run_dir), "iterations": last, "frames": frames, "time_s": wall,
             "fps": frames / wall if wall else float("nan"), "best_success": best_success, "solved_s": solved_s,
             "last_eval": last_eval.to_dict() if last_eval else None, "backend": backend}
+
+
+def _init_from(path: Path, actor: torch.nn.Module, critic: torch.nn.Module, stats: ppo.RunningStats | None) -> None:
+    src = load_checkpoint(path)
+    try:
+        actor.load_state_dict(src["actor"])
+        critic.load_state_dict(src["critic"])
+    except RuntimeError as err:
+        raise ConfigError("TrainArgs", "init_from", f"{path}: its networks do not fit this config "
+                          f"(observation size or hidden layers differ): {str(err).splitlines()[0]}") from err
+    if stats is not None and src.get("obs_stats"):
+        stats.load_state_dict(src["obs_stats"])
 
 
 def _backend_description(args: TrainArgs) -> dict[str, Any]:

@@ -266,6 +266,22 @@ def test_mixed_worlds_vary_style_density_and_endpoints() -> None:
     assert [w == v for w, v in zip(worlds, again.worlds, strict=True)] == [True] * 24  # seeded
 
 
+def test_mixed_worlds_draw_movers_per_episode() -> None:
+    from drone_nav.envs import MixedWorlds
+
+    src = MixedWorlds(WorldConfig(moving=5, moving_speed=2.0), ("random", "cluster"), 10, 20, moving_random=True)
+    rng = np.random.default_rng(0)
+    worlds = [src.sample(rng) for _ in range(40)]
+    counts = [len(w.movers) for w in worlds]
+    speeds = [float(np.linalg.norm(w.movers[0, 4:6])) for w in worlds if len(w.movers)]
+    assert set(counts) <= set(range(6)) and 0 in counts and 5 in counts and src.max_movers == 5
+    assert min(speeds) < 0.5 and max(speeds) > 1.5 and max(speeds) <= 2.0 + 1e-9
+    core = NavCore(src, 8, env_cfg=EnvConfig(obs_mode="ranger"), seed=1)  # fewer movers than slots flies
+    core.reset()
+    for _ in range(5):
+        core.step(np.zeros((8, 2)))
+
+
 def test_proximity_term_rises_towards_contact() -> None:
     cfg = EnvConfig(reward=RewardConfig(proximity=0.2, safe_distance=0.5))
     z = np.zeros(3)

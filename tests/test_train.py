@@ -80,6 +80,27 @@ def test_resume_is_exact(tiny: Path, tmp_path: Path) -> None:
         assert {k: v for k, v in x.items() if k not in TIMING} == {k: v for k, v in y.items() if k not in TIMING}
 
 
+def test_init_from_starts_a_new_run_from_trained_weights(tiny: Path, tmp_path: Path) -> None:
+    from drone_nav.config import ConfigError
+
+    first, second = tmp_path / "first", tmp_path / "second"
+    main(["--preset-file", str(tiny), "--run-dir", str(first), "--no-progress", "--total-frames", "160"])
+    src = load_checkpoint(first / "checkpoints" / "latest.pt")
+    main(["--preset-file", str(tiny), "--run-dir", str(second), "--no-progress", "--total-frames", "160",
+          "--init-from", str(first / "checkpoints" / "latest.pt"), "--stop-after", "1"])
+    got = load_checkpoint(second / "checkpoints" / "latest.pt")
+    assert got["iteration"] == 1 and got["config"]["init_from"].endswith("latest.pt")
+    # One update later the weights moved from the source's, but they started there (not from a fresh init).
+    w0, w1 = src["actor"], got["actor"]
+    key = next(k for k in w0 if k.endswith("weight"))
+    assert (w1[key] - w0[key]).abs().max() < 0.02 < w0[key].abs().max()  # a fresh init differs by ~0.5
+    # The observation statistics carried on and merged one more batch of 160 frames.
+    assert float(got["obs_stats"]["count"]) == pytest.approx(float(src["obs_stats"]["count"]) + 160)
+    with pytest.raises(ConfigError, match="init_from"):
+        main(["--preset-file", str(tiny), "--run-dir", str(tmp_path / "third"), "--no-progress",
+              "--obs-mode", "ranger", "--init-from", str(first / "checkpoints" / "latest.pt")])
+
+
 def test_corrupt_checkpoint_is_refused(tiny: Path, tmp_path: Path) -> None:
     run = tmp_path / "run"
     main(["--preset-file", str(tiny), "--run-dir", str(run), "--no-progress", "--total-frames", "160"])

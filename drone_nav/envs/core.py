@@ -106,6 +106,9 @@ class MixedWorlds:
     uniform heading and a distance in [``min_distance``, ``max_distance``] m, inside the region."""
     min_distance: float = 8.0
     max_distance: float = 14.0
+    moving_random: bool = False
+    """Draw the moving cylinders per episode too: their number uniform in [0, ``base.moving``] and one
+    speed uniform in [0, ``base.moving_speed``] m/s (``base.moving`` is then the slot count)."""
     dynamic: bool = True
 
     def __post_init__(self) -> None:
@@ -138,6 +141,9 @@ class MixedWorlds:
         style = self.styles[int(rng.integers(len(self.styles)))]
         count = int(rng.integers(self.count_min, self.count_max + 1))
         cfg = dataclasses.replace(self.base, style=style, count=count)
+        if self.moving_random and self.base.moving:
+            cfg = dataclasses.replace(cfg, moving=int(rng.integers(0, self.base.moving + 1)),
+                                      moving_speed=float(rng.uniform(0.0, self.base.moving_speed)))
         if self.random_endpoints:
             x0, y0, x1, y1 = self.base.obstacle_region
             lo, hi = np.array([x0 + 1.0, y0 + 1.0]), np.array([x1 - 1.0, y1 - 1.0])

@@ -260,8 +260,9 @@ class RayCollection:
         for key in ("observation", ("next", "observation")):
             data.set(key, (data.get(key) - self.policy.obs_loc) / self.policy.obs_scale)
         worker_s = data["worker_collect_s"][:, 0].reshape(self.opts.workers, -1)[:, 0]
-        self.last_timing = {"broadcast_s": t1 - t0, "collect_s": t2 - t1, "worker_collect_max_s": float(worker_s.max()),
-                            "transfer_s": max(0.0, (t2 - t1) - float(worker_s.max()))}
+        slowest = float(worker_s.max())  # the batch is ready when the slowest worker is
+        self.last_timing = {"broadcast_s": t1 - t0, "collect_s": t2 - t1, "worker_collect_s": slowest,
+                            "transfer_s": max(0.0, (t2 - t1) - slowest), "batch_bytes": float(data.bytes())}
         return data
 
     def _replace_workers(self, err: Exception) -> None:
