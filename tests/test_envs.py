@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 
 import gymnasium as gym
@@ -16,6 +17,7 @@ from drone_nav.config.world import WorldConfig
 from drone_nav.envs import ActionError, DroneNavEnv, GeneratedWorlds, NavCore
 from drone_nav.envs.torchrl_env import DroneNavBatchEnv
 from drone_nav.world import World, default_world
+from drone_nav.world.layout import MeshObstacle
 
 BOUNDS = (-2.0, -2.0, 14.0, 14.0)
 
@@ -166,6 +168,39 @@ def test_ranger_rays_match_geometry_per_env_world() -> None:
             t = min([_ray_circle(p, d, c[:2], c[2]) for c in w.cylinders] + [np.inf])
             expect.append(min(t, cfg.ray_range) / cfg.ray_range)
         np.testing.assert_allclose(obs[i, 4:], expect, atol=1e-5)
+
+
+def test_analytic_rays_agree_with_mujoco_rays_and_inflate() -> None:
+    moving = WorldConfig(style="random", count=30, moving=3, moving_speed=1.5)
+    mj = NavCore(GeneratedWorlds(moving), 4, env_cfg=EnvConfig(obs_mode="ranger", n_rays=36, ray_range=6.0), seed=2)
+    an = NavCore(GeneratedWorlds(moving), 4,
+                 env_cfg=EnvConfig(obs_mode="ranger", n_rays=36, ray_range=6.0, ray_inflate=1e-9), seed=2)
+    a, b = mj.reset(), an.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(30):  # the movers move; both see them at the same places
+        np.testing.assert_allclose(a, b, atol=1e-5)
+        act = rng.uniform(-0.5, 0.5, (4, 2))
+        a, b = mj.step(act)[0], an.step(act)[0]
+    assert (a[:, 4:] < 1).mean() > 0.1  # some rays do hit
+    # Inflated by the footprint: each reading is the centre's travel to contact along the ray.
+    m = 0.3555
+    cfg = EnvConfig(obs_mode="ranger", n_rays=12, ray_range=6.0, start_noise=0.0, ray_inflate=m)
+    core = NavCore(GeneratedWorlds(WorldConfig(style="random", count=30)), 2, env_cfg=cfg, seed=5)
+    obs = core.reset()
+    dirs = task.ray_directions(cfg.n_rays)[:, :2]
+    for i, w in enumerate(core.worlds):
+        p = core.sim.pos[i, :2]
+        expect = [min(min([_ray_circle(p, d, c[:2], c[2] + m) for c in w.cylinders] + [np.inf]), 6.0) / 6.0
+                  for d in dirs]
+        np.testing.assert_allclose(obs[i, 4:], expect, atol=1e-5)
+    inside = NavCore(make_world([(0.5, 0.0, 0.25, 3.0)]), 1, env_cfg=dataclasses.replace(cfg, start_noise=0.0))
+    inside.reset()
+    assert inside.ranges().max() == 0.0  # within 0.25 + 0.3555 of the post: every ray reads contact
+    meshy = World(name="m", bounds=(-2.0, -2.0, 14.0, 14.0), start=(0.0, 0.0, 1.0), goal=(10.0, 10.0, 1.0), goal_radius=0.5,
+                  meshes=(MeshObstacle(name="tet", vertices=np.array([[4, 4, 0], [5, 4, 0], [4, 5, 0], [4, 4, 2.0]]),
+                                       faces=np.array([[0, 1, 2], [0, 1, 3], [1, 2, 3], [0, 2, 3]])),))
+    with pytest.raises(ValueError, match="mesh obstacles"):
+        NavCore(meshy, 1, env_cfg=cfg)
 
 
 class _Switch:

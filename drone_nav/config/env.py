@@ -119,6 +119,10 @@ class EnvConfig:
     """Horizontal range rays (ranger mode), evenly spaced from +x counter-clockwise."""
     ray_range: float = 5.0
     """Range-ray maximum distance, m (a miss reads as 1.0 after normalisation)."""
+    ray_inflate: float = 0.0
+    """0: physical lidar (MuJoCo rays against the obstacle geoms). > 0: rays against the cylinders grown by
+    this margin, m (a C-space range; the footprint radius 0.3555 gives the distance to contact). Analytic,
+    cylinders only (see :mod:`drone_nav.envs.rays`)."""
     start_noise: float = 0.1
     """Uniform start perturbation per axis in xy, +-m (seeded)."""
     altitude: float | None = None
@@ -140,7 +144,7 @@ class EnvConfig:
 
     def __post_init__(self) -> None:
         base.positive(self, "max_command_speed", "speed_limit", "ray_range", "max_altitude")
-        base.non_negative(self, "start_noise", "min_altitude")
+        base.non_negative(self, "start_noise", "min_altitude", "ray_inflate")
         base.positive_int(self, "max_episode_steps", "n_rays")
         base.one_of(self, "obs_mode", OBS_MODES)
         if self.altitude is not None:

@@ -220,8 +220,11 @@ class NavCore:
         # Moving cylinders: (N, slots, 4) x, y, vx, vy and (N, slots) radius (0: unused), mocap positions.
         self._movers = np.zeros((nsim, n_movers, 4))
         self._mover_r = np.zeros((nsim, n_movers))
+        self._mover_top = np.zeros((nsim, n_movers))
         self._mocap = self.sim.batch.bind("mocap_pos") if n_movers else None
-        # Cylinder slots per environment (x, y, radius), for the proximity term; parked slots are far away.
+        # Cylinder slots per environment (x, y, radius, top), for the proximity term and analytic rays;
+        # parked slots have radius -1e6 (never near).
+        self._check_rays(first)
         self._cyl = np.tile(self._slots(first), (nsim, 1, 1))
         self._footprint = self.drone_cfg.airframe.footprint_radius
         self.goal = np.tile(first.goal, (nsim, 1))
@@ -253,7 +256,13 @@ class NavCore:
 
     def _slots(self, world: World) -> np.ndarray:
         pos, size = cylinder_geometry(world, self.wm.n_slots)
-        return np.column_stack([pos[:, :2], np.where(pos[:, 2] < 0, -1e6, size[:, 0])])  # parked: never near
+        parked = pos[:, 2] < 0
+        return np.column_stack([pos[:, :2], np.where(parked, -1e6, size[:, 0]), np.where(parked, -1.0, 2 * pos[:, 2])])
+
+    def _check_rays(self, world: World) -> None:
+        if self.env_cfg.ray_inflate > 0 and self.env_cfg.obs_mode == "ranger" and world.meshes:
+            raise ValueError(f"world {world.name!r} has mesh obstacles, but EnvConfig.ray_inflate > 0 models "
+                             "cylinders only: use ray_inflate = 0 (MuJoCo rays) for mesh worlds")
 
     def clearance(self) -> np.ndarray:
         """Horizontal distance from each drone's footprint edge to the nearest (static or moving) cylinder
@@ -274,6 +283,8 @@ class NavCore:
             self._mover_r[i] = 0.0
             self._movers[i, :k] = mv[:, [0, 1, 4, 5]]
             self._mover_r[i, :k] = mv[:, 2]
+            self._mover_top[i] = 0.0
+            self._mover_top[i, :k] = mv[:, 3]
             self._mocap[i, self.wm.mover_mocap] = mover_positions(mv, self._movers.shape[1])
 
     def _move_movers(self, dt: float) -> None:
@@ -291,6 +302,7 @@ class NavCore:
         self._mocap[:, self.wm.mover_mocap, :2] = np.where(active[..., None], m[..., :2], xy)
 
     def _set_world(self, i: int, world: World) -> None:
+        self._check_rays(world)
         self.worlds[i] = world
         self._cyl[i] = self._slots(world)
         self.goal[i] = world.goal
@@ -342,9 +354,24 @@ class NavCore:
 
     def ranges(self) -> np.ndarray:
         """Normalised horizontal ranges from each drone, (N, n_rays) in [0, 1]."""
+        if self.env_cfg.ray_inflate > 0:
+            return task.normalise_ranges(self._inflated_ranges(), self.env_cfg.ray_range)
         pnt = np.repeat(self.sim.pos[:, None, :], self._rays.shape[0], axis=1)
         dist, _ = self.sim.batch.ray(pnt, self._rays, geomgroup=self._ray_groups, flg_static=True)
         return task.normalise_ranges(dist, self.env_cfg.ray_range)
+
+    def _inflated_ranges(self) -> np.ndarray:
+        """Distances (N, n_rays) m to the cylinders (static and moving) grown by ``ray_inflate``; -1: none."""
+        from drone_nav.envs.rays import circle_ray_distances
+
+        m = self.env_cfg.ray_inflate
+        circles = self._cyl.copy()
+        circles[..., 2] = np.where(circles[..., 2] > 0, circles[..., 2] + m, -1.0)
+        if self._movers.shape[1]:
+            movers = np.stack([self._movers[..., 0], self._movers[..., 1],
+                               np.where(self._mover_r > 0, self._mover_r + m, -1.0), self._mover_top], axis=-1)
+            circles = np.concatenate([circles, movers], axis=1)
+        return circle_ray_distances(self.sim.pos, self._rays[:, :2].copy(), circles, self.env_cfg.ray_range)
 
     def observe(self) -> np.ndarray:
         """True observations (N, obs_dim) float32 (see :func:`drone_nav.task.observation`); what the policy
