@@ -37,7 +37,8 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     ap.add_argument("--style", help="generator style (with --seed-world)")
     ap.add_argument("--world-seed", type=int, default=0, help="generator seed for --style")
     ap.add_argument("--suite", help="directory of world files, or comma-separated style:seed pairs")
-    ap.add_argument("--moving", type=int, default=0, help="moving cylinders added to generated worlds")
+    ap.add_argument("--moving", type=int, default=0,
+                    help="moving cylinders added to every world (generated or loaded), seeded per world")
     ap.add_argument("--moving-speed", type=float, default=1.0, help="their speed, m/s")
     ap.add_argument("--episodes", type=int, default=100, help="episodes per world")
     ap.add_argument("--seed", type=int, default=0, help="seed of the start perturbations")
@@ -76,8 +77,16 @@ def _worlds(args: argparse.Namespace, fallback: Any) -> list[Any]:
         w = generate(cfg, np.random.default_rng(seed))
         return w.replace(name=f"{style}:{seed}")
 
+    def with_movers(world: Any, k: int) -> Any:
+        if not args.moving:
+            return world
+        from drone_nav.world.generate import add_movers
+
+        cfg = WorldConfig(moving=args.moving, moving_speed=args.moving_speed)
+        return add_movers(cfg, world, np.random.default_rng([args.seed, k, 7]))
+
     if args.layout is not None:
-        return [load_world(args.layout)]
+        return [with_movers(load_world(args.layout), 0)]
     if args.style is not None:
         return [styled(args.style, args.world_seed)]
     if args.suite is not None:
@@ -86,7 +95,7 @@ def _worlds(args: argparse.Namespace, fallback: Any) -> list[Any]:
             files = sorted(f for f in p.iterdir() if f.suffix in (".txt", ".csv", ".json"))
             if not files:
                 raise SystemExit(f"error: suite directory {p} has no .txt/.csv/.json world files")
-            return [load_world(f) for f in files]
+            return [with_movers(load_world(f), k) for k, f in enumerate(files)]
         out = []
         for item in args.suite.split(","):
             style, _, seed = item.partition(":")

@@ -63,3 +63,21 @@ def test_flights_record_the_movers() -> None:
     f = fly(core, BaselinePilot())
     assert f.mocap.shape[:3] == (2, f.pos.shape[1], 2)
     assert not np.allclose(f.mocap[0, 0], f.mocap[0, -1])
+
+
+def test_movers_added_to_a_loaded_world_and_flown_by_eval(tmp_path: Path) -> None:
+    from drone_nav.eval import main as eval_main
+    from drone_nav.world.generate import add_movers
+
+    layout = tmp_path / "map.txt"
+    layout.write_text("4, 6\n6.5, 4.5, 0.4\n")
+    static = load_world(layout)
+    w = add_movers(WorldConfig(moving=3, moving_speed=1.2), static, np.random.default_rng(1))
+    assert w.movers.shape == (3, 6) and np.allclose(np.linalg.norm(w.movers[:, 4:6], axis=1), 1.2)
+    np.testing.assert_array_equal(w.cylinders, static.cylinders)
+    assert np.all(np.hypot(w.movers[:, 0] - 0.0, w.movers[:, 1] - 0.0) > 2.0)  # clear of the start
+    more = add_movers(WorldConfig(moving=2), w, np.random.default_rng(2))
+    np.testing.assert_array_equal(more.movers[:3], w.movers)  # appended, not replaced
+    doc = eval_main(["--baseline", "pid", "--layout", str(layout), "--episodes", "2", "--moving", "3",
+                     "--moving-speed", "1.2", "--max-steps", "50"])
+    assert doc["worlds"][0]["episodes"] == 2

@@ -298,15 +298,17 @@ def generate(cfg: WorldConfig, rng: np.random.Generator) -> World:
         world = World(name=cfg.style, bounds=np.array(cfg.bounds), start=np.array(cfg.start),
                       goal=np.array(cfg.goal), goal_radius=cfg.goal_radius, cylinders=cylinders)
         if is_solvable(world, cfg.drone_radius, cfg.grid_resolution):
-            return _add_movers(cfg, world, rng) if cfg.moving else world
+            return add_movers(cfg, world, rng) if cfg.moving else world
         reason = (f"no collision-free path for a drone of radius {cfg.drone_radius} m "
                   f"({len(xy)} cylinders)")
     raise WorldError(f"style {cfg.style!r}: {reason} after {cfg.max_attempts} attempts")
 
 
-def _add_movers(cfg: WorldConfig, world: World, rng: np.random.Generator) -> World:
-    """``cfg.moving`` cylinders at random places in the obstacle region (clear of start, goal and the static
-    cylinders at t = 0), heading uniform, speed ``cfg.moving_speed``. Solvability ignores them (they move)."""
+def add_movers(cfg: WorldConfig, world: World, rng: np.random.Generator) -> World:
+    """``world`` plus ``cfg.moving`` cylinders at random places in ``cfg.obstacle_region`` (clear of start,
+    goal and the static cylinders at t = 0), radius and height from ``cfg``, heading uniform, speed
+    ``cfg.moving_speed``, after any movers it already has. Solvability ignores them (they move). Works on
+    any world, a loaded one too."""
     x0, y0, x1, y1 = cfg.obstacle_region
     out = []
     for _ in range(200 * cfg.moving):
@@ -320,7 +322,7 @@ def _add_movers(cfg: WorldConfig, world: World, rng: np.random.Generator) -> Wor
                         cfg.moving_speed * np.cos(a), cfg.moving_speed * np.sin(a)])
     if len(out) < cfg.moving:
         raise WorldError(f"could not place {cfg.moving} moving cylinders in {cfg.obstacle_region}")
-    return world.replace(movers=np.array(out))
+    return world.replace(movers=np.vstack([np.asarray(world.movers).reshape(-1, 6), np.array(out)]))
 
 
 @functools.lru_cache(maxsize=1)
