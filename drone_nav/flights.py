@@ -104,6 +104,8 @@ def fly(core: NavCore, pilot: Pilot, hold_steps: int = 0) -> Flights:
             holding[h[(hold_k[h] >= hold_steps) | hold_collision[h]]] = False
         t += 1
         live = ~done
+        if not live.any():  # only holds are still flying (t may be past the record's end)
+            continue
         cmd[live, t - 1] = np.clip(action[live], -1, 1) * core.env_cfg.max_command_speed
         pos[live, t], vel[live, t], qpos[live, t] = core.sim.pos[live], core.sim.vel[live], core.sim.qpos[live]
         mocap[live, t] = mocap_live[live]

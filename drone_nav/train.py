@@ -286,6 +286,7 @@ def train(args: TrainArgs) -> dict[str, Any]:
     buffer = ppo.make_buffer(cfg)
     stats = ppo.RunningStats(obs_dim) if cfg.normalize_obs else None
     start_iter, frames, wall, returns, best_success, solved_s = 0, 0, 0.0, [], -1.0, None
+    best_time = math.inf  # tie-break of best.pt: at equal success, the faster policy
     if ckpt is None and args.init_from is not None:
         _init_from(args.init_from, actor, critic, stats)
     if ckpt is not None:
@@ -297,6 +298,7 @@ def train(args: TrainArgs) -> dict[str, Any]:
         start_iter, frames, wall = int(ckpt["iteration"]), int(ckpt["frames"]), float(ckpt["wall_time"])
         hist = ckpt["history"]
         returns, best_success = hist["returns"].tolist(), float(hist["best_success"])
+        best_time = float(hist.get("best_time", math.inf))
         solved_s = hist.get("solved_s")
     if args.backend == "ray":
         from drone_nav.rl.collection import RayCollection, RayOptions
@@ -324,7 +326,7 @@ def train(args: TrainArgs) -> dict[str, Any]:
                 "optimizer": optimizer.state_dict(), "obs_stats": stats.state_dict() if stats else {},
                 "rng": torch.get_rng_state(),
                 "history": {"returns": torch.tensor(returns, dtype=torch.float64), "best_success": best_success,
-                            "solved_s": solved_s}}
+                            "best_time": best_time, "solved_s": solved_s}}
 
     for it in range(start_iter, cfg.iterations):
         # ---- collect: every drone restarts (reseeded from (seed, it)), steps_per_env steps each
@@ -417,8 +419,9 @@ def train(args: TrainArgs) -> dict[str, Any]:
 
         # ---- checkpoint: latest every iteration (atomic), best on a new best evaluation success
         last = it + 1
-        if ev is not None and ev.success > best_success:
-            best_success = ev.success
+        t_goal = ev.mean_time_to_goal if ev is not None and math.isfinite(ev.mean_time_to_goal) else math.inf
+        if ev is not None and (ev.success > best_success or (ev.success == best_success and t_goal < best_time)):
+            best_success, best_time = ev.success, t_goal
             save_checkpoint(run_dir / "checkpoints" / "best.pt", state(last))
         save_checkpoint(run_dir / "checkpoints" / "latest.pt", state(last))
         if ev is not None:

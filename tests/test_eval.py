@@ -11,6 +11,7 @@ import torch
 
 from drone_nav.baseline import BaselinePilot, carrot
 from drone_nav.config.baseline import BaselineConfig
+from drone_nav.config.env import EnvConfig
 from drone_nav.envs.core import NavCore
 from drone_nav.eval import main as eval_main
 from drone_nav.flights import fly, summarize
@@ -81,6 +82,11 @@ def test_hold_after_arrival_measures_overshoot_without_changing_the_episode() ->
     far = np.linalg.norm(held.hold_pos[:, :, :2] - goal, axis=2).max(axis=1)
     np.testing.assert_allclose([e["hold_max_distance_m"] for e in s["episodes_detail"]], far)
     assert "overshoot_m" not in summarize(plain, "default", 0.3555)["episodes_detail"][0]
+    # A hold that runs past the episode limit (arrival a few steps before it) is flown to its end.
+    late = NavCore(default_world(), 4, env_cfg=EnvConfig(max_episode_steps=int(plain.steps.max()) + 3), seed=5)
+    tail = fly(late, BaselinePilot(BaselineConfig(speed=3.0)), hold_steps=50)
+    np.testing.assert_array_equal(tail.steps, plain.steps)
+    assert not np.allclose(tail.hold_pos[:, -1], tail.hold_pos[:, 0])
 
 
 def test_eval_cli_policy_and_baseline_side_by_side(checkpoint: Path, tmp_path: Path) -> None:
