@@ -137,7 +137,8 @@ def episode_metrics(f: Flights, i: int, footprint: float) -> dict[str, float | s
     ``min_clearance_m``: smallest horizontal distance from the drone's centre to an obstacle surface
     minus the ``footprint`` radius (m); <= 0 means the footprint touched.
     With a hold (:func:`fly` ``hold_steps``), an arrived episode also gets ``overshoot_m``: the farthest
-    the drone got past the goal along its arrival direction (horizontal velocity at arrival), m, >= 0;
+    the drone got past the goal, from its first entry into the goal radius to the end of the hold, along
+    its direction of flight at that entry (horizontal velocity), m, >= 0;
     ``hold_max_distance_m``: its largest horizontal distance from the goal during the hold;
     ``hold_final_distance_m``: the distance at the hold's end; ``hold_collision``.
     """
@@ -165,12 +166,14 @@ def episode_metrics(f: Flights, i: int, footprint: float) -> dict[str, float | s
 def _hold_metrics(f: Flights, i: int) -> dict[str, float | bool]:
     goal = np.asarray(f.worlds[i].goal, dtype=float)[:2]
     k = int(f.steps[i])
-    v = f.vel[i, k, :2]
-    along = v / np.linalg.norm(v) if np.linalg.norm(v) > 1e-6 else (goal - f.pos[i, 0, :2]) / max(
-        float(np.linalg.norm(goal - f.pos[i, 0, :2])), 1e-9)
-    rel = f.hold_pos[i, :, :2] - goal  # type: ignore[index]
-    dist = np.linalg.norm(rel, axis=1)
-    return {"overshoot_m": float(max(0.0, float((rel @ along).max()))), "hold_max_distance_m": float(dist.max()),
+    near = np.linalg.norm(f.pos[i, :k + 1, :2] - goal, axis=1) <= f.worlds[i].goal_radius
+    e = int(np.argmax(near)) if near.any() else k  # first entry into the goal radius
+    v = f.vel[i, e, :2]
+    to_goal = goal - f.pos[i, 0, :2]
+    along = v / np.linalg.norm(v) if np.linalg.norm(v) > 1e-6 else to_goal / max(float(np.linalg.norm(to_goal)), 1e-9)
+    track = np.concatenate([f.pos[i, e:k + 1, :2], f.hold_pos[i, :, :2]]) - goal  # type: ignore[index]
+    dist = np.linalg.norm(f.hold_pos[i, :, :2] - goal, axis=1)  # type: ignore[index]
+    return {"overshoot_m": float(max(0.0, float((track @ along).max()))), "hold_max_distance_m": float(dist.max()),
             "hold_final_distance_m": float(dist[-1]), "hold_collision": bool(f.hold_collision[i])}  # type: ignore[index]
 
 

@@ -53,15 +53,20 @@ def zone_count(pos_xy: np.ndarray, zones: tuple[tuple[float, float, float], ...]
 
 
 def outcome(cfg: EnvConfig, pos: np.ndarray, goal: np.ndarray, goal_radius: np.ndarray, bounds: np.ndarray,
-            contact: np.ndarray, steps: np.ndarray) -> np.ndarray:
+            contact: np.ndarray, steps: np.ndarray, vel: np.ndarray | None = None) -> np.ndarray:
     """Outcome code per env (N,) int: collision beats leaving the arena beats arrival beats timeout.
 
     ``pos``/``goal`` (N, 3) m, ``goal_radius`` (N,) m, ``bounds`` (N, 4) m, ``contact`` (N,) bool latched
-    contact, ``steps`` (N,) control steps taken in the episode.
+    contact, ``steps`` (N,) control steps taken in the episode, ``vel`` (N, 3) m/s (needed with
+    ``cfg.arrive_speed``).
     """
     out = np.full(len(pos), RUNNING, dtype=np.int64)
     out[steps >= cfg.max_episode_steps] = TIMEOUT
     arrived = np.linalg.norm(goal[:, :2] - pos[:, :2], axis=1) <= goal_radius
+    if cfg.arrive_speed is not None:  # arrival means stopping at the goal, not flying through it
+        if vel is None:
+            raise ValueError("EnvConfig.arrive_speed is set: outcome() needs the velocities")
+        arrived &= np.linalg.norm(vel[:, :2], axis=1) <= cfg.arrive_speed
     out[arrived] = ARRIVED
     oob = ((pos[:, 0] < bounds[:, 0]) | (pos[:, 0] > bounds[:, 2]) | (pos[:, 1] < bounds[:, 1])
            | (pos[:, 1] > bounds[:, 3]) | (pos[:, 2] > cfg.max_altitude))

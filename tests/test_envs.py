@@ -327,3 +327,19 @@ def test_proximity_term_rises_towards_contact() -> None:
     core = NavCore(make_world([(3.0, 0.0, 0.5, 3.0)]), 1, env_cfg=cfg)
     core.reset()
     assert core.clearance()[0] == pytest.approx(3.0 - 0.5 - 0.3555, abs=0.15)  # start noise +-0.1 m
+
+
+def test_arrive_speed_means_stopping_at_the_goal() -> None:
+    goal = np.array([[10.0, 10.0, 1.0]] * 3)
+    pos = np.array([[10.1, 10.0, 1.0], [10.1, 10.0, 1.0], [7.0, 10.0, 1.0]])
+    vel = np.array([[0.5, 0.0, 0.0], [4.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    args = (goal, np.full(3, 0.5), np.tile([-2.0, -2.0, 14.0, 14.0], (3, 1)), np.zeros(3, bool), np.zeros(3, int))
+    assert task.outcome(EnvConfig(), pos, *args).tolist() == [task.ARRIVED, task.ARRIVED, task.RUNNING]
+    assert task.outcome(EnvConfig(arrive_speed=1.0), pos, *args, vel=vel).tolist() == [
+        task.ARRIVED, task.RUNNING, task.RUNNING]  # the fast one flies through
+    with pytest.raises(ValueError, match="needs the velocities"):
+        task.outcome(EnvConfig(arrive_speed=1.0), pos, *args)
+    from drone_nav.config import ConfigError
+
+    with pytest.raises(ConfigError, match="arrive_speed"):
+        EnvConfig(arrive_speed=0.0)

@@ -123,6 +123,9 @@ class EnvConfig:
     """0: physical lidar (MuJoCo rays against the obstacle geoms). > 0: rays against the cylinders grown by
     this margin, m (a C-space range; the footprint radius 0.3555 gives the distance to contact). Analytic,
     cylinders only (see :mod:`drone_nav.envs.rays`)."""
+    arrive_speed: float | None = None
+    """None: reaching the goal radius is arrival (the paper). A value: arrival also needs the horizontal
+    speed at or below it, m/s, so the policy must stop at the goal instead of flying through it."""
     start_noise: float = 0.1
     """Uniform start perturbation per axis in xy, +-m (seeded)."""
     altitude: float | None = None
@@ -149,6 +152,8 @@ class EnvConfig:
         base.one_of(self, "obs_mode", OBS_MODES)
         if self.altitude is not None:
             base.positive(self, "altitude")
+        if self.arrive_speed is not None:
+            base.positive(self, "arrive_speed")
         for f in ("keep_out", "points_of_interest"):
             for zone in getattr(self, f):
                 if len(zone) != 3 or zone[2] <= 0:

@@ -400,7 +400,8 @@ class NavCore:
             self.perturb.advance()
         self.steps += 1
         pos = self.sim.pos
-        code = task.outcome(self.env_cfg, pos, self.goal, self.goal_radius, self.bounds, self.sim.contact, self.steps)
+        code = task.outcome(self.env_cfg, pos, self.goal, self.goal_radius, self.bounds, self.sim.contact, self.steps,
+                            self.sim.vel)
         dist = np.linalg.norm(self.goal[:, :2] - pos[:, :2], axis=1)
         u = np.linalg.norm(cmd, axis=1)
         clear = self.clearance() if self.env_cfg.reward.proximity > 0 else None
