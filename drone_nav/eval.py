@@ -27,6 +27,22 @@ from typing import Any
 SCHEMA = "drone_nav.eval/1"
 
 
+def pilot_flags(checkpoints: Sequence[str], baseline: bool) -> list[tuple[str, list[str]]]:
+    """(label, eval flags) per pilot from ``LABEL=PATH`` checkpoint items (and the baseline): the pilots
+    of the sweep scripts in ``eval/``. Raises ValueError on an item without ``=PATH``."""
+    out: list[tuple[str, list[str]]] = []
+    for item in checkpoints:
+        label, _, path = item.partition("=")
+        if not label or not path:
+            raise ValueError(f"--checkpoint needs LABEL=PATH, got {item!r}")
+        out.append((label, ["--checkpoint", path]))
+    if baseline:
+        out.append(("baseline", ["--baseline", "pid"]))
+    if not out:
+        raise ValueError("give --checkpoint LABEL=PATH and/or --baseline")
+    return out
+
+
 def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="python -m drone_nav.eval", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)

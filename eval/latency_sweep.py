@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from drone_nav.eval import main as eval_main
+from drone_nav.eval import pilot_flags
 
 
 def main() -> None:
@@ -30,16 +31,10 @@ def main() -> None:
     ap.add_argument("--json", type=Path)
     ap.add_argument("--plot", type=Path)
     args = ap.parse_args()
-    pilots: list[tuple[str, list[str]]] = []
-    for item in args.checkpoint:
-        label, _, path = item.partition("=")
-        if not path:
-            ap.error(f"--checkpoint needs LABEL=PATH, got {item!r}")
-        pilots.append((label, ["--checkpoint", path]))
-    if args.baseline:
-        pilots.append(("baseline", ["--baseline", "pid"]))
-    if not pilots:
-        ap.error("give --checkpoint LABEL=PATH and/or --baseline")
+    try:
+        pilots = pilot_flags(args.checkpoint, args.baseline)
+    except ValueError as err:
+        ap.error(str(err))
     res: dict[str, Any] = {"latencies_s": args.latencies, "hold_s": args.hold, "episodes": args.episodes, "pilots": {}}
     for label, flags in pilots:
         rows = []

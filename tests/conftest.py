@@ -25,3 +25,20 @@ def restore_native() -> Iterator[None]:
     from drone_nav.control import native
 
     native.install()
+
+
+def tiny_preset(epochs: int = 2, total_frames: int = 320, eval_episodes: int = 4) -> str:
+    """A training preset small enough for tests: 4 drones, 40-step episodes, 160 frames per iteration."""
+    return f"""
+control_period = 0.02
+[env]
+max_episode_steps = 40
+[ppo]
+num_envs = 4
+frames_per_batch = 160
+minibatch_size = 80
+epochs = {epochs}
+total_frames = {total_frames}
+eval_every = 1
+eval_episodes = {eval_episodes}
+"""

@@ -196,7 +196,8 @@ def test_analytic_rays_agree_with_mujoco_rays_and_inflate() -> None:
     inside = NavCore(make_world([(0.5, 0.0, 0.25, 3.0)]), 1, env_cfg=dataclasses.replace(cfg, start_noise=0.0))
     inside.reset()
     assert inside.ranges().max() == 0.0  # within 0.25 + 0.3555 of the post: every ray reads contact
-    meshy = World(name="m", bounds=(-2.0, -2.0, 14.0, 14.0), start=(0.0, 0.0, 1.0), goal=(10.0, 10.0, 1.0), goal_radius=0.5,
+    meshy = World(name="m", bounds=(-2.0, -2.0, 14.0, 14.0), start=(0.0, 0.0, 1.0), goal=(10.0, 10.0, 1.0),
+                  goal_radius=0.5,
                   meshes=(MeshObstacle(name="tet", vertices=np.array([[4, 4, 0], [5, 4, 0], [4, 5, 0], [4, 4, 2.0]]),
                                        faces=np.array([[0, 1, 2], [0, 1, 3], [1, 2, 3], [0, 2, 3]])),))
     with pytest.raises(ValueError, match="mesh obstacles"):

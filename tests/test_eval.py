@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from conftest import tiny_preset
 
 from drone_nav.baseline import BaselinePilot, carrot
 from drone_nav.config.baseline import BaselineConfig
@@ -20,19 +21,7 @@ from drone_nav.rl.policy import PolicyPilot, export_onnx, export_torchscript
 from drone_nav.train import main as train_main
 from drone_nav.world import default_world
 
-TINY = """
-control_period = 0.02
-[env]
-max_episode_steps = 40
-[ppo]
-num_envs = 4
-frames_per_batch = 160
-minibatch_size = 80
-epochs = 1
-total_frames = 160
-eval_every = 1
-eval_episodes = 2
-"""
+TINY = tiny_preset(epochs=1, total_frames=160, eval_episodes=2)
 
 
 @pytest.fixture(scope="module")

@@ -12,6 +12,8 @@ from torchrl.data import Bounded
 
 ray = pytest.importorskip("ray")
 
+from conftest import tiny_preset  # noqa: E402
+
 from drone_nav.config.ppo import PPOConfig  # noqa: E402
 from drone_nav.rl.checkpoint import load_checkpoint  # noqa: E402
 from drone_nav.rl.collection import RayCollection, RayOptions, WorkerLostError  # noqa: E402
@@ -20,19 +22,7 @@ from drone_nav.rl.ppo import RunningStats  # noqa: E402
 from drone_nav.train import TrainArgs, env_config_from_dict, resolve_config  # noqa: E402
 from drone_nav.train import main as train_main  # noqa: E402
 
-TINY = """
-control_period = 0.02
-[env]
-max_episode_steps = 40
-[ppo]
-num_envs = 4
-frames_per_batch = 160
-minibatch_size = 80
-epochs = 1
-total_frames = 320
-eval_every = 1
-eval_episodes = 2
-"""
+TINY = tiny_preset(epochs=1, total_frames=320, eval_episodes=2)
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning", "ignore::UserWarning")
 

@@ -10,25 +10,14 @@ from pathlib import Path
 
 import pytest
 import torch
+from conftest import tiny_preset
 
 from drone_nav.config import ConfigError
 from drone_nav.config.ppo import PPOConfig
 from drone_nav.rl.checkpoint import CheckpointError, load_checkpoint
 from drone_nav.train import PRESET_DIR, TrainArgs, main, resolve_config
 
-TINY = """
-control_period = 0.02
-[env]
-max_episode_steps = 40
-[ppo]
-num_envs = 4
-frames_per_batch = 160
-minibatch_size = 80
-epochs = 2
-total_frames = 320
-eval_every = 1
-eval_episodes = 4
-"""
+TINY = tiny_preset()
 TIMING = {"time_s", "fps", "collect_s", "update_s"}
 
 
