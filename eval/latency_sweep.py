@@ -30,7 +30,13 @@ def main() -> None:
     ap.add_argument("--hold", type=float, default=2.0)
     ap.add_argument("--json", type=Path)
     ap.add_argument("--plot", type=Path)
+    ap.add_argument("--from-json", type=Path, help="only re-plot a JSON this script wrote")
     args = ap.parse_args()
+    if args.from_json is not None:
+        if args.plot is None:
+            ap.error("--from-json needs --plot")
+        plot(json.loads(args.from_json.read_text()), args.plot)
+        return
     try:
         pilots = pilot_flags(args.checkpoint, args.baseline)
     except ValueError as err:
@@ -55,27 +61,36 @@ def main() -> None:
     if args.json:
         args.json.write_text(json.dumps(res, indent=2))
     if args.plot:
-        import matplotlib
+        plot(res, args.plot)
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
 
-        fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.8))
-        for label, rows in res["pilots"].items():
-            ms = [r["latency_s"] * 1000 for r in rows]
-            a.plot(ms, [r["success_rate"] for r in rows], "o-", label=label)
-            b.plot(ms, [r["mean_overshoot_m"] if r["mean_overshoot_m"] is not None else float("nan") for r in rows],
-                   "o-", label=f"{label} (mean)")
-            b.plot(ms, [r["max_overshoot_m"] if r["max_overshoot_m"] is not None else float("nan") for r in rows],
-                   "x--", alpha=0.5, label=f"{label} (max)")
-        a.set(xlabel="observation + action latency, ms (each)", ylabel="success rate", ylim=(-0.02, 1.02))
-        b.set(xlabel="observation + action latency, ms (each)", ylabel=f"overshoot past goal, m ({args.hold:g} s hold)")
-        for ax in (a, b):
-            ax.grid(alpha=0.3)
-            ax.legend(fontsize=8)
-        fig.tight_layout()
-        fig.savefig(args.plot, dpi=110)
-        print(f"plot: {args.plot}")
+def plot(res: dict[str, Any], path: Path) -> None:
+    """Time to goal (with success) and overshoot against latency, one colour per pilot."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.8))
+    for (label, rows), colour in zip(res["pilots"].items(), plt.rcParams["axes.prop_cycle"].by_key()["color"],
+                                     strict=False):
+        ms = [r["latency_s"] * 1000 for r in rows]
+        a.plot(ms, [r["mean_time_to_goal_s"] or float("nan") for r in rows], "o-", color=colour,
+               label=f"{label} (success {min(r['success_rate'] for r in rows):.0%}"
+                     f"–{max(r['success_rate'] for r in rows):.0%})")
+        b.plot(ms, [r["mean_overshoot_m"] if r["mean_overshoot_m"] is not None else float("nan") for r in rows],
+               "o-", color=colour, label=f"{label}: mean")
+        b.plot(ms, [r["max_overshoot_m"] if r["max_overshoot_m"] is not None else float("nan") for r in rows],
+               "x--", color=colour, alpha=0.6, label=f"{label}: max")
+    a.set(xlabel="observation + action latency, ms (each)", ylabel="mean time to goal, s")
+    b.set(xlabel="observation + action latency, ms (each)",
+          ylabel=f"overshoot past the goal, m ({res['hold_s']:g} s hold)")
+    for ax in (a, b):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    print(f"plot: {path}")
 
 
 if __name__ == "__main__":
