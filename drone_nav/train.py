@@ -34,7 +34,7 @@ from drone_nav.config.ppo import PPOConfig
 from drone_nav.config.world import WORLD_STYLES, WorldConfig
 from drone_nav.envs.core import MixedWorlds, NavCore
 from drone_nav.rl import ppo
-from drone_nav.rl.checkpoint import load_checkpoint, save_checkpoint, world_description
+from drone_nav.rl.checkpoint import CheckpointError, load_checkpoint, save_checkpoint, world_description
 from drone_nav.rl.collection import LocalCollection, WorkerLostError
 from drone_nav.rl.evaluate import EvalResult, evaluate
 from drone_nav.rl.models import make_actor, make_critic
@@ -270,9 +270,6 @@ def train(args: TrainArgs) -> dict[str, Any]:
     # The world a checkpoint describes (eval's fallback): the training world, or the default world for a mix.
     shown = world if isinstance(world, World) else default_world()
     backend = _backend_description(args)
-    (run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
-    (run_dir / "config.json").write_text(json.dumps({**config, "world": world_description(shown),
-                                                     "backend": backend}, indent=2))
 
     torch.set_num_threads(cfg.torch_threads)
     torch.manual_seed(cfg.seed)
@@ -310,6 +307,10 @@ def train(args: TrainArgs) -> dict[str, Any]:
     else:
         collection = LocalCollection(world, cfg, env_cfg, actor, start_iter)
     collection.set_obs_stats(stats)
+    # Only now, with everything built and checked, does the run directory appear.
+    (run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
+    (run_dir / "config.json").write_text(json.dumps({**config, "world": world_description(shown),
+                                                     "backend": backend}, indent=2))
     if ckpt is not None:
         torch.set_rng_state(ckpt["rng"])  # (each iteration reseeds from (seed, iteration) anyway)
     metrics_file, metrics = open_metrics(run_dir / "metrics.csv", start_iter)
@@ -473,5 +474,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     return summary
 
 
+def cli() -> None:
+    """``python -m drone_nav.train`` / ``drone-nav-train``: :func:`main`, with bad input (config, preset,
+    checkpoint) reported as one line naming the problem instead of a traceback (exit status 1)."""
+    try:
+        main()
+    except (ConfigError, CheckpointError) as err:
+        raise SystemExit(f"drone_nav.train: error: {err}") from None
+
+
 if __name__ == "__main__":
-    main()
+    cli()

@@ -115,7 +115,20 @@ def test_ray_training_run_and_a_lost_worker_leaves_a_resumable_run(cluster: None
 
 
 def test_bad_ray_options_are_named() -> None:
+    import socket
+
     from drone_nav.config import ConfigError
+    from drone_nav.rl.collection import probe_address
+
+    free = socket.socket()
+    free.bind(("127.0.0.1", 0))
+    port = free.getsockname()[1]
+    free.close()  # a port nothing listens on
+    with pytest.raises(ConfigError, match="no Ray cluster answers"):
+        probe_address(f"127.0.0.1:{port}", timeout=1.0)
+    with pytest.raises(ConfigError, match="host:port"):
+        probe_address("not an address")
+    probe_address("auto")  # left to Ray
 
     with pytest.raises(ConfigError, match="workers"):
         RayOptions(workers=0)

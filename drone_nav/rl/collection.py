@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import socket
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -158,6 +159,22 @@ class RayOptions:
             raise ConfigError(self, "max_restarts", f"must be an integer >= 0, got {self.max_restarts!r}")
 
 
+def probe_address(address: str | None, timeout: float = 5.0) -> None:
+    """Fail fast (ConfigError) when nothing listens at a ``host:port`` / ``ray://host:port`` address;
+    Ray itself retries for minutes. None (start a local cluster) and 'auto' are left to Ray."""
+    if address is None or address == "auto":
+        return
+    host, _, port = address.removeprefix("ray://").rpartition(":")
+    if not host or not port.isdigit():
+        raise ConfigError("RayOptions", "address", f"expected 'auto', 'host:port' or 'ray://host:port', "
+                          f"got {address!r}")
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout).close()
+    except OSError as err:
+        raise ConfigError("RayOptions", "address", f"no Ray cluster answers at {address} ({err}); start one "
+                          "with `ray start --head` or omit --ray-address for a local one") from err
+
+
 def import_ray() -> Any:
     """``ray``, or a clear error naming the optional extra."""
     try:
@@ -194,6 +211,7 @@ class RayCollection:
         self.last_timing: dict[str, float] = {}
         self._owns_ray = False
         if not self.ray.is_initialized():
+            probe_address(opts.address)
             init: dict[str, Any] = {"address": opts.address, "include_dashboard": False, "log_to_driver": False,
                                     "configure_logging": False}
             if opts.address is None:  # a local cluster: enough logical CPUs for the workers on any machine
