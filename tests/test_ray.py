@@ -137,3 +137,47 @@ def test_bad_ray_options_are_named() -> None:
     actor = make_actor(cfg, 4, Bounded(low=-1.0, high=1.0, shape=(4, 2)))
     with pytest.raises(ConfigError, match="cannot split num_envs = 4"):
         RayCollection(config["world_source"], config["env"], cfg, actor, RayOptions(workers=3))
+
+
+@pytest.mark.slow
+def test_joining_an_existing_cluster(tmp_path: Path) -> None:
+    """`ray start --head` on loopback, then `train --ray-address host:port` in a fresh process."""
+    import os
+    import shutil
+    import signal
+    import socket
+    import subprocess
+    import sys
+    import time
+
+    ray_cli = shutil.which("ray")
+    if ray_cli is None:
+        pytest.skip("the ray command is not on PATH")
+    probe = socket.socket()
+    probe.bind(("127.0.0.1", 0))
+    port = probe.getsockname()[1]
+    probe.close()
+    head = subprocess.Popen([ray_cli, "start", "--head", "--block", f"--port={port}", "--num-cpus=2",
+                             "--include-dashboard=false", "--disable-usage-stats"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        for _ in range(60):  # wait for the GCS port
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=1.0).close()
+                break
+            except OSError:
+                time.sleep(1.0)
+        preset = tmp_path / "tiny.toml"
+        preset.write_text(TINY)
+        run = tmp_path / "run"
+        out = subprocess.run([sys.executable, "-m", "drone_nav.train", "--preset-file", str(preset), "--run-dir",
+                              str(run), "--no-progress", "--backend", "ray", "--ray-address", f"127.0.0.1:{port}"],
+                             capture_output=True, text=True, timeout=300)
+        assert out.returncode == 0, out.stderr[-2000:]
+        with open(run / "metrics.csv") as f:
+            rows = list(csv.DictReader(f))
+        assert [r["policy_lag"] for r in rows] == ["0", "0"]
+        assert '"address": "127.0.0.1:' in (run / "config.json").read_text()
+    finally:
+        os.killpg(head.pid, signal.SIGTERM)
+        head.wait(timeout=60)
