@@ -30,7 +30,7 @@ pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning", "ignore::U
 @pytest.fixture(scope="module")
 def cluster() -> Iterator[None]:
     """One local Ray runtime on loopback for the module (collections then do not own it)."""
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
     yield
     ray.shutdown()
 
@@ -148,6 +148,7 @@ def test_joining_an_existing_cluster(tmp_path: Path) -> None:
     import socket
     import subprocess
     import sys
+    import tempfile
     import time
 
     ray_cli = shutil.which("ray")
@@ -181,3 +182,6 @@ def test_joining_an_existing_cluster(tmp_path: Path) -> None:
     finally:
         os.killpg(head.pid, signal.SIGTERM)
         head.wait(timeout=60)
+        current = Path(tempfile.gettempdir()) / "ray" / "ray_current_cluster"  # `ray start` leaves it behind
+        if current.exists() and current.read_text().strip().endswith(f":{port}"):
+            current.unlink()

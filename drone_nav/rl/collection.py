@@ -212,8 +212,9 @@ class RayCollection:
         self._owns_ray = False
         if not self.ray.is_initialized():
             probe_address(opts.address)
-            init: dict[str, Any] = {"address": opts.address, "include_dashboard": False, "log_to_driver": False,
-                                    "configure_logging": False}
+            # address None: always a new local cluster ("local"), never a stale `ray start` one on this host.
+            init: dict[str, Any] = {"address": opts.address or "local", "include_dashboard": False,
+                                    "log_to_driver": False, "configure_logging": False}
             if opts.address is None:  # a local cluster: enough logical CPUs for the workers on any machine
                 init["num_cpus"] = max(os.cpu_count() or 1, opts.workers * opts.cpus_per_worker)
             if opts.runtime_env:
