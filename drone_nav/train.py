@@ -338,6 +338,8 @@ def train(args: TrainArgs) -> dict[str, Any]:
             bar.close()
             collection.shutdown()
             metrics_file.close()
+            if writer is not None:
+                writer.close()
             raise TrainingStoppedError(f"{err}. Nothing is lost: {run_dir / 'checkpoints' / 'latest.pt'} holds the "
                                   f"first {it} iterations ({frames} frames); continue with "
                                   f"python -m drone_nav.train --resume {run_dir}") from err

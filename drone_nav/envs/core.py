@@ -223,7 +223,7 @@ class NavCore:
         self._mover_top = np.zeros((nsim, n_movers))
         self._mocap = self.sim.batch.bind("mocap_pos") if n_movers else None
         # Cylinder slots per environment (x, y, radius, top), for the proximity term and analytic rays;
-        # parked slots have radius -1e6 (never near).
+        # parked slots have radius -1 (see _circles).
         self._check_rays(first)
         self._cyl = np.tile(self._slots(first), (nsim, 1, 1))
         self._footprint = self.drone_cfg.airframe.footprint_radius
@@ -242,6 +242,7 @@ class NavCore:
                                          1.0 / self.drone_cfg.controller.velocity_hz)
             self._noise_rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(nsim + 1)[-1])
         self._rays = task.ray_directions(self.env_cfg.n_rays)
+        self._rays_xy = np.ascontiguousarray(self._rays[:, :2])  # for the analytic rays
         self._ray_groups = np.zeros(mujoco.mjNGROUP, dtype=np.uint8)
         self._ray_groups[names.OBSTACLE_GROUP] = 1
 
@@ -257,7 +258,19 @@ class NavCore:
     def _slots(self, world: World) -> np.ndarray:
         pos, size = cylinder_geometry(world, self.wm.n_slots)
         parked = pos[:, 2] < 0
-        return np.column_stack([pos[:, :2], np.where(parked, -1e6, size[:, 0]), np.where(parked, -1.0, 2 * pos[:, 2])])
+        return np.column_stack([pos[:, :2], np.where(parked, -1.0, size[:, 0]), np.where(parked, -1.0, 2 * pos[:, 2])])
+
+    def _circles(self, grow: float = 0.0) -> np.ndarray:
+        """Every cylinder now, static then moving, (N, slots, 4): x, y, radius + ``grow`` (-1: unused slot),
+        top height, m."""
+        circles = self._cyl
+        if self._movers.shape[1]:
+            movers = np.stack([self._movers[..., 0], self._movers[..., 1], self._mover_r, self._mover_top], axis=-1)
+            circles = np.concatenate([circles, movers], axis=1)
+        else:
+            circles = circles.copy()
+        circles[..., 2] = np.where(circles[..., 2] > 0, circles[..., 2] + grow, -1.0)
+        return circles
 
     def _check_rays(self, world: World) -> None:
         if self.env_cfg.ray_inflate > 0 and self.env_cfg.obs_mode == "ranger" and world.meshes:
@@ -267,12 +280,9 @@ class NavCore:
     def clearance(self) -> np.ndarray:
         """Horizontal distance from each drone's footprint edge to the nearest (static or moving) cylinder
         surface, (N,) m."""
+        c = self._circles()
         p = self.sim.pos[:, None, :2]
-        d = np.hypot(p[..., 0] - self._cyl[..., 0], p[..., 1] - self._cyl[..., 1]) - self._cyl[..., 2]
-        if self._movers.shape[1]:
-            m = self._movers
-            dm = np.hypot(p[..., 0] - m[..., 0], p[..., 1] - m[..., 1]) - self._mover_r
-            d = np.concatenate([d, np.where(self._mover_r > 0, dm, np.inf)], axis=1)
+        d = np.where(c[..., 2] > 0, np.hypot(p[..., 0] - c[..., 0], p[..., 1] - c[..., 1]) - c[..., 2], np.inf)
         return d.min(axis=1) - self._footprint if d.shape[1] else np.full(self.nsim, np.inf)
 
     def _load_movers(self, ids: np.ndarray) -> None:
@@ -364,14 +374,8 @@ class NavCore:
         """Distances (N, n_rays) m to the cylinders (static and moving) grown by ``ray_inflate``; -1: none."""
         from drone_nav.envs.rays import circle_ray_distances
 
-        m = self.env_cfg.ray_inflate
-        circles = self._cyl.copy()
-        circles[..., 2] = np.where(circles[..., 2] > 0, circles[..., 2] + m, -1.0)
-        if self._movers.shape[1]:
-            movers = np.stack([self._movers[..., 0], self._movers[..., 1],
-                               np.where(self._mover_r > 0, self._mover_r + m, -1.0), self._mover_top], axis=-1)
-            circles = np.concatenate([circles, movers], axis=1)
-        return circle_ray_distances(self.sim.pos, self._rays[:, :2].copy(), circles, self.env_cfg.ray_range)
+        return circle_ray_distances(self.sim.pos, self._rays_xy, self._circles(self.env_cfg.ray_inflate),
+                                    self.env_cfg.ray_range)
 
     def observe(self) -> np.ndarray:
         """True observations (N, obs_dim) float32 (see :func:`drone_nav.task.observation`); what the policy

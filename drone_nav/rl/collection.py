@@ -35,8 +35,6 @@ from drone_nav.world.layout import World
 class LocalCollection:
     """The single-process collector of :func:`drone_nav.rl.ppo.make_collector` behind the common interface."""
 
-    backend = "local"
-
     def __init__(self, world: World | WorldSource, cfg: PPOConfig, env_cfg: EnvConfig,
                  actor: nn.Module, start_iter: int) -> None:
         self.env = ppo.make_env(world, cfg.num_envs, env_cfg, cfg.seed, cfg.env_threads)
@@ -195,8 +193,6 @@ class RayCollection:
     iteration is collected again with the same weights.
     """
 
-    backend = "ray"
-
     def __init__(self, world_source: dict[str, Any], env: dict[str, Any], cfg: PPOConfig, actor: nn.Module,
                  opts: RayOptions) -> None:
         self.ray = import_ray()
@@ -205,8 +201,9 @@ class RayCollection:
                               f"{cfg.num_envs} evenly")
         self.cfg, self.opts = cfg, opts
         self.world_source, self.env_dict = world_source, env
-        obs_dim = _obs_dim(env)
-        self.policy = WorkerPolicy(actor, obs_dim)
+        from drone_nav.train import env_config_from_dict
+
+        self.policy = WorkerPolicy(actor, env_config_from_dict(env).obs_dim)
         self.restarts = 0
         self.last_timing: dict[str, float] = {}
         self._owns_ray = False
@@ -250,13 +247,7 @@ class RayCollection:
 
     def set_obs_stats(self, stats: ppo.RunningStats | None) -> None:
         """Standardise with ``stats`` from the next broadcast on (identity when None)."""
-        if stats is None:
-            self.policy.obs_loc.zero_()
-            self.policy.obs_scale.fill_(1.0)
-        else:
-            loc, scale = stats.loc_scale()
-            self.policy.obs_loc.copy_(loc)
-            self.policy.obs_scale.copy_(scale)
+        ppo.write_obs_stats(self.policy.obs_loc, self.policy.obs_scale, stats)
 
     def obs_norm(self) -> tuple[torch.Tensor, torch.Tensor]:
         """(loc, scale) in use, copies."""
@@ -281,7 +272,7 @@ class RayCollection:
         worker_s = data["worker_collect_s"][:, 0].reshape(self.opts.workers, -1)[:, 0]
         slowest = float(worker_s.max())  # the batch is ready when the slowest worker is
         self.last_timing = {"broadcast_s": t1 - t0, "collect_s": t2 - t1, "worker_collect_s": slowest,
-                            "transfer_s": max(0.0, (t2 - t1) - slowest), "batch_bytes": float(data.bytes())}
+                            "transfer_s": max(0.0, (t2 - t1) - slowest)}
         return data
 
     def _replace_workers(self, err: Exception) -> None:
@@ -307,9 +298,3 @@ class RayCollection:
         self._shutdown_collector()
         if self._owns_ray and self.ray.is_initialized():
             self.ray.shutdown()
-
-
-def _obs_dim(env: dict[str, Any]) -> int:
-    from drone_nav.train import env_config_from_dict
-
-    return env_config_from_dict(env).obs_dim

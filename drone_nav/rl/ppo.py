@@ -68,16 +68,21 @@ def obs_norm(env: EnvBase) -> ObservationNorm:
     return env.transform[0]  # type: ignore[index,return-value]
 
 
+def write_obs_stats(loc: torch.Tensor, scale: torch.Tensor, stats: RunningStats | None) -> None:
+    """Copy ``stats`` into the standardisation tensors ``loc``/``scale`` in place (identity when None)."""
+    if stats is None:
+        loc.zero_()
+        scale.fill_(1.0)
+    else:
+        new_loc, new_scale = stats.loc_scale()
+        loc.copy_(new_loc)
+        scale.copy_(new_scale)
+
+
 def set_obs_norm(env: EnvBase, stats: RunningStats | None) -> None:
     """Load ``stats`` into the env's ObservationNorm (identity when None)."""
     norm = obs_norm(env)
-    if stats is None:
-        norm.loc.zero_()
-        norm.scale.fill_(1.0)
-    else:
-        loc, scale = stats.loc_scale()
-        norm.loc.copy_(loc)
-        norm.scale.copy_(scale)
+    write_obs_stats(norm.loc, norm.scale, stats)
 
 
 def make_env(world: World | WorldSource, num_envs: int, env_cfg: EnvConfig, seed: int,
