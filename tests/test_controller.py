@@ -325,3 +325,38 @@ def test_altitude_holds_under_jittery_velocity_commands(mean: float, std: float)
         z_min = np.minimum(z_min, core.sim.pos[:, 2])
         assert not np.any(code == 2), f"drones {np.flatnonzero(code == 2)} crashed"
     assert z_min.min() > 0.6
+
+
+def test_hard_braking_and_turns_do_not_upset_the_drone() -> None:
+    """Sprint-then-brake manoeuvres (what an obstacle-dodging pilot commands) must not tip the drone over.
+
+    32 drones in an empty arena; every 0.4-1.2 s each gets a new command, alternately a sprint (3-6 m/s)
+    and a slow one (0.5-2 m/s), in random directions. Before the mixer gave roll/pitch priority beyond
+    the tilt limit, braking from ~3.5 m/s rolled drones on to ~65 degrees and onto the floor.
+    """
+    from drone_nav.envs.core import NavCore
+    from drone_nav.world import World
+
+    world = World(name="empty", bounds=np.array([-80.0, -80.0, 80.0, 80.0]), start=np.array([0.0, 0.0, 1.0]),
+                  goal=np.array([70.0, 70.0, 1.0]), goal_radius=0.5)
+    n = 32
+    core = NavCore(world, n, seed=0)
+    core.reset()
+    rng = np.random.default_rng(1)
+    cmd = np.zeros((n, 2))
+    switch = np.zeros(n, dtype=np.int64)
+    sprint = np.ones(n, dtype=bool)
+    max_tilt = np.zeros(n)
+    for t in range(600):
+        due = switch <= t
+        k = int(due.sum())
+        speed = np.where(sprint[due], rng.uniform(3.0, 6.0, k), rng.uniform(0.5, 2.0, k))
+        ang = rng.uniform(-np.pi, np.pi, k)
+        cmd[due] = np.stack([np.cos(ang), np.sin(ang)], axis=1) * speed[:, None] / 10.0
+        switch[due] = t + rng.integers(20, 61, k)
+        sprint[due] = ~sprint[due]
+        _, _, _, code = core.step(cmd)
+        q = core.sim.qpos[:, 3:7]
+        max_tilt = np.maximum(max_tilt, np.degrees(np.arccos(np.clip(1 - 2 * (q[:, 1] ** 2 + q[:, 2] ** 2), -1, 1))))
+        assert not np.any(code == 2), f"drones {np.flatnonzero(code == 2)} crashed (max tilt {max_tilt.max():.0f} deg)"
+    assert max_tilt.max() < 60.0, f"max tilt {max_tilt.max():.1f} deg"

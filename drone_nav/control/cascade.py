@@ -240,6 +240,11 @@ def rate_loop(cp, s, qx: float, qy: float, p: float, q: float, r: float) -> None
     # Priority 1: the collective (altitude), kept inside [reserve, fmax - reserve] so that roll and
     # pitch always keep at least `reserve` newtons of authority per rotor.
     reserve = cp[L.C_ATT_RESERVE] * fmax
+    if 1.0 - 2.0 * (qx * qx + qy * qy) < math.cos(cp[L.C_MAX_TILT]):
+        # Tilted past the limit (an upset, e.g. braking hard): roll/pitch come first until it is back,
+        # else the collective (held high by the altitude loop) leaves too little authority to stop
+        # the rotation and the drone rolls on to ~65 degrees and falls (measured before this branch).
+        reserve = max(reserve, min(abs(mr) + abs(mp), 0.5 * fmax))
     mt = _clip(mt, reserve, fmax - reserve)
     # Priority 2: the roll/pitch differential (+-(MR +- MP) per rotor: symmetric) scaled into the room
     # the collective leaves on both sides.
