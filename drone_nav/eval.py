@@ -47,8 +47,11 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="python -m drone_nav.eval", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--checkpoint", type=Path, help="policy checkpoint (.pt) written by drone_nav.train")
-    ap.add_argument("--baseline", choices=["pid"], help="also (or only) fly the planner + PID tracker baseline")
-    ap.add_argument("--baseline-speed", type=float, default=None, help="baseline cruise speed limit, m/s (default 3)")
+    ap.add_argument("--baseline", choices=["pid", "expert"],
+                    help="also (or only) fly a classical pilot: pid = planner + PID tracker (the paper's baseline), "
+                         "expert = the privileged cost-to-go expert (the DAgger teacher)")
+    ap.add_argument("--baseline-speed", type=float, default=None,
+                    help="baseline cruise speed limit, m/s (default: pid 3, expert 8)")
     ap.add_argument("--layout", type=Path, help="world file (.txt/.csv plain map, or .json)")
     ap.add_argument("--style", help="generator style (with --seed-world)")
     ap.add_argument("--world-seed", type=int, default=0, help="generator seed for --style")
@@ -183,9 +186,16 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         fallback = policy.world
         meta["checkpoint"] = str(args.checkpoint)
     if args.baseline is not None:
-        bcfg = BaselineConfig() if args.baseline_speed is None else BaselineConfig(speed=args.baseline_speed)
-        pilots["baseline"] = BaselinePilot(bcfg)
-        meta["baseline"] = dataclasses.asdict(bcfg)
+        if args.baseline == "expert":
+            from drone_nav.config.expert import ExpertConfig
+            from drone_nav.expert import ExpertPilot
+
+            bcfg = ExpertConfig() if args.baseline_speed is None else ExpertConfig(speed=args.baseline_speed)
+            pilots["baseline"] = ExpertPilot(bcfg)
+        else:
+            bcfg = BaselineConfig() if args.baseline_speed is None else BaselineConfig(speed=args.baseline_speed)
+            pilots["baseline"] = BaselinePilot(bcfg)
+        meta["baseline"] = {"kind": args.baseline, **dataclasses.asdict(bcfg)}
     changes: dict[str, Any] = {}
     if not args.randomize:
         changes["randomization"] = RandomizationConfig()

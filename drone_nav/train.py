@@ -30,6 +30,7 @@ from tqdm import tqdm
 from drone_nav import task
 from drone_nav.config import ConfigError, DroneConfig
 from drone_nav.config.env import EnvConfig, RandomizationConfig, RewardConfig
+from drone_nav.config.expert import ExpertConfig, ImitationConfig
 from drone_nav.config.ppo import PPOConfig
 from drone_nav.config.world import WORLD_STYLES, WorldConfig
 from drone_nav.envs.core import MixedWorlds, NavCore
@@ -105,14 +106,29 @@ def load_preset(path: Path) -> dict[str, Any]:
             raw = tomllib.load(f)
     except (OSError, tomllib.TOMLDecodeError) as err:
         raise ConfigError("preset", str(path), f"cannot read preset: {err}") from err
-    unknown = sorted(set(raw) - {"control_period", "ppo", "env", "world", "description"})
+    unknown = sorted(set(raw) - {"control_period", "ppo", "env", "world", "imitation", "description"})
     if unknown:
         raise ConfigError("preset", str(path), f"unknown top-level keys {unknown}")
     period = 1.0 / DroneConfig().controller.velocity_hz
     if "control_period" in raw and not math.isclose(raw["control_period"], period):
         raise ConfigError("preset", "control_period", f"{raw['control_period']} s, but the drone's velocity loop "
                           f"runs every {period} s (ControllerConfig.velocity_hz)")
-    return {"ppo": raw.get("ppo", {}), "env": raw.get("env", {}), "world": raw.get("world")}
+    imitation = raw.get("imitation")
+    if imitation is not None:
+        imitation_configs(imitation)  # checked now, not after the set-up
+    return {"ppo": raw.get("ppo", {}), "env": raw.get("env", {}), "world": raw.get("world"), "imitation": imitation}
+
+
+def imitation_configs(d: dict[str, Any]) -> tuple[ImitationConfig, ExpertConfig]:
+    """A preset's ``[imitation]`` table (ImitationConfig fields, ``[imitation.expert]`` ExpertConfig fields)."""
+    d = dict(d)
+    expert = dict(d.pop("expert", {}))
+    for cls, kw in ((ImitationConfig, d), (ExpertConfig, expert)):
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(kw) - known)
+        if unknown:
+            raise ConfigError(cls.__name__, unknown[0], f"unknown field (known: {sorted(known)})")
+    return ImitationConfig(**d), ExpertConfig(**expert)
 
 
 def env_config_from_dict(d: dict[str, Any]) -> EnvConfig:
@@ -185,9 +201,15 @@ def resolve_config(args: TrainArgs) -> dict[str, Any]:
     else:
         source = {"kind": "default"}
     env_cfg = env_config_from_dict(env_d)
-    return {"preset": str(preset_path), "ppo": PPOConfig.from_dict(ppo_d).to_dict(),
-            "env": json.loads(json.dumps(asdict(env_cfg))), "world_source": source,
-            "control_period": 1.0 / DroneConfig().controller.velocity_hz}
+    out = {"preset": str(preset_path), "ppo": PPOConfig.from_dict(ppo_d).to_dict(),
+           "env": json.loads(json.dumps(asdict(env_cfg))), "world_source": source,
+           "control_period": 1.0 / DroneConfig().controller.velocity_hz}
+    if preset.get("imitation") is not None and args.init_from is None:
+        icfg, ecfg = imitation_configs(preset["imitation"])
+        if env_cfg.obs_mode != "ranger":
+            raise ConfigError("preset", "imitation", "DAgger needs [env] obs_mode = 'ranger'")
+        out["imitation"] = {**asdict(icfg), "expert": asdict(ecfg)}
+    return out
 
 
 METRIC_FIELDS = ["iteration", "frames", "time_s", "fps", "collect_s", "update_s", "episodes", "return_mean",
@@ -329,6 +351,14 @@ def train(args: TrainArgs) -> dict[str, Any]:
                 "history": {"returns": torch.tensor(returns, dtype=torch.float64), "best_success": best_success,
                             "best_time": best_time, "solved_s": solved_s}}
 
+    warmup = 0  # PPO iterations that train only the critic (after DAgger)
+    if "imitation" in config:
+        icfg, ecfg = imitation_configs(config["imitation"])
+        warmup = icfg.critic_warmup
+        if ckpt is None:
+            best_success, best_time, wall = _run_dagger(run_dir, world, env_cfg, cfg, icfg, ecfg, actor, stats,
+                                                        eval_core, args.progress, collection, state)
+
     for it in range(start_iter, cfg.iterations):
         # ---- collect: every drone restarts (reseeded from (seed, it)), steps_per_env steps each
         t0 = time.perf_counter()
@@ -359,9 +389,12 @@ def train(args: TrainArgs) -> dict[str, Any]:
         logs: dict[str, list[float]] = {"loss_objective": [], "loss_critic": [], "loss_entropy": [], "entropy": []}
         for _ in range(cfg.epochs * cfg.minibatches):
             out = loss_fn(buffer.sample())
-            loss = out["loss_objective"] + out["loss_critic"]
-            if "loss_entropy" in out.keys():  # noqa: SIM118 -- TensorDict membership
-                loss = loss + out["loss_entropy"]
+            if it < warmup:  # after DAgger: fit V to the imitated policy before it moves
+                loss = out["loss_critic"]
+            else:
+                loss = out["loss_objective"] + out["loss_critic"]
+                if "loss_entropy" in out.keys():  # noqa: SIM118 -- TensorDict membership
+                    loss = loss + out["loss_entropy"]
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             if math.isfinite(cfg.max_grad_norm):
@@ -370,7 +403,8 @@ def train(args: TrainArgs) -> dict[str, Any]:
             for k in logs:
                 if k in out.keys():  # noqa: SIM118
                     logs[k].append(float(out[k].detach()))
-        if stats is not None:  # running observation statistics, frozen during the next collection
+        if stats is not None and "imitation" not in config:  # running statistics, frozen during the next
+            # collection; after DAgger they stay as the student was fit under (else its inputs shift)
             loc, scale = collection.obs_norm()
             stats.update(data["observation"].double() * scale.double() + loc.double())
             collection.set_obs_stats(stats)
@@ -443,6 +477,43 @@ def train(args: TrainArgs) -> dict[str, Any]:
     return {"run_dir": str(run_dir), "iterations": last, "frames": frames, "time_s": wall,
             "fps": frames / wall if wall else float("nan"), "best_success": best_success, "solved_s": solved_s,
             "last_eval": last_eval.to_dict() if last_eval else None, "backend": backend}
+
+
+def _run_dagger(run_dir: Path, world: Any, env_cfg: EnvConfig, cfg: PPOConfig, icfg: ImitationConfig,
+                ecfg: ExpertConfig, actor: torch.nn.Module, stats: ppo.RunningStats | None, eval_core: NavCore,
+                progress: bool, collection: Any, state: Any) -> tuple[float, float, float]:
+    """DAgger before PPO (:mod:`drone_nav.rl.imitation`): writes ``dagger.csv`` and ``checkpoints/dagger.pt``
+    (also best.pt and latest.pt, iteration 0); returns (best success, its time to goal, wall time s)."""
+    from drone_nav.rl.imitation import dagger
+
+    with open(run_dir / "dagger.csv", "w", newline="") as f:
+        writer: csv.DictWriter | None = None
+
+        def on_round(row: dict[str, float]) -> None:
+            nonlocal writer
+            if writer is None:
+                writer = csv.DictWriter(f, fieldnames=[*row.keys(), "eval_success", "eval_collision",
+                                                       "eval_time_to_goal"], extrasaction="ignore")
+                writer.writeheader()
+            writer.writerow(row)
+            f.flush()
+
+        log = dagger(world, env_cfg, cfg, icfg, ecfg, actor, stats, eval_core=eval_core, progress=progress,
+                     on_round=on_round)
+    last = log.rounds[-1]
+    with torch.no_grad():  # PPO explores around the imitated mean with a small std
+        actor[0].module[1].log_std.fill_(math.log(icfg.ppo_std))  # type: ignore[index]
+    collection.set_obs_stats(stats)
+    success = float(last.get("eval_success", -1.0))
+    t_goal = float(last.get("eval_time_to_goal", math.inf))
+    t_goal = t_goal if math.isfinite(t_goal) else math.inf
+    wall = float(last["time_s"])
+    snapshot = state(0)
+    snapshot["wall_time"] = wall
+    snapshot["history"].update(best_success=success, best_time=t_goal, dagger=log.rounds)
+    for name in ("dagger.pt", "best.pt", "latest.pt"):
+        save_checkpoint(run_dir / "checkpoints" / name, snapshot)
+    return success, t_goal, wall
 
 
 def _init_from(path: Path, actor: torch.nn.Module, critic: torch.nn.Module, stats: ppo.RunningStats | None) -> None:

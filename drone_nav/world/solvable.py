@@ -373,3 +373,32 @@ def is_solvable(world: World, drone_radius: float = DEFAULT_DRONE_RADIUS,
 
     labels, _ = ndimage.label(free)
     return bool(labels[sy, sx] == labels[gy, gx])
+
+
+def cost_to_go(world: World, drone_radius: float = DEFAULT_DRONE_RADIUS,
+               resolution: float = DEFAULT_RESOLUTION) -> tuple[np.ndarray, OccupancyGrid]:
+    """Grid distance to the goal from every cell (m), (ny, nx), ``inf`` where blocked or cut off.
+
+    The same 8-connected grid as :func:`shortest_path` (obstacles and walls inflated by ``drone_radius``),
+    one Dijkstra from the goal cell over all cells (~7 ms for 160 x 160 cells). A goal cell that is
+    blocked is replaced by the nearest free cell. Needs scipy.
+    """
+    if _scipy_dijkstra is None:  # pragma: no cover
+        raise ImportError("cost_to_go needs scipy")
+    grid = occupancy_grid(world, drone_radius, resolution)
+    free = ~grid.blocked
+    ny, nx = free.shape
+    field = np.full((ny, nx), np.inf)
+    if not free.any():
+        return field, grid
+    gy, gx = grid.cell_of(world.goal[:2])
+    if not free[gy, gx]:
+        fy, fx = np.nonzero(free)
+        k = int(np.argmin((fy - gy) ** 2 + (fx - gx) ** 2))
+        gy, gx = int(fy[k]), int(fx[k])
+    src, dst, cost = _edges(free, grid.resolution)
+    graph = csr_matrix((cost, (src, dst)), shape=(free.size, free.size))
+    dist = _scipy_dijkstra(graph, directed=True, indices=gy * nx + gx)
+    field[:] = dist.reshape(ny, nx)
+    # Moves are symmetric, so distances *from* the goal are distances *to* it.
+    return field, grid

@@ -1,0 +1,96 @@
+"""The privileged expert (a cost-to-go field over the known map) and DAgger imitation of it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from drone_nav.config import base
+
+
+@dataclass(frozen=True)
+class ExpertConfig:
+    """A pilot that knows the whole (static) map: it descends a cost-to-go field towards the goal.
+
+    The field is the 8-connected grid distance to the goal (m) around the obstacles inflated by the
+    footprint plus ``margin``; a second field without the margin takes over when the drone is inside
+    it. Each control step the expert traces the descent path ahead (``trace_steps`` steps of ``step`` m,
+    each to the candidate nearest the goal among ``n_dirs`` reached along a free segment), aims at a
+    point on it and flies as fast as the turns of that path allow (see ``a_lat``), capped at ``speed``.
+    """
+
+    speed: float = 8.0
+    """Cruise speed cap, m/s (the task's Max_speed, EnvConfig.speed_limit)."""
+    min_speed: float = 1.0
+    """Speed floor, m/s (so it never stalls)."""
+    a_lat: float = 4.0
+    """Lateral acceleration the turn speed law allows, m/s^2 (lower: slower, safer turns)."""
+    brake: float = 4.0
+    """Deceleration assumed when stopping at the goal (only with EnvConfig.arrive_speed), m/s^2."""
+    drone_radius: float = 0.36
+    """Footprint radius used to inflate the obstacles, m (frame + rotors: 0.3555)."""
+    margin: float = 0.25
+    """Extra clearance of the main field, m."""
+    resolution: float = 0.1
+    """Field grid cell, m."""
+    step: float = 0.4
+    """Length of one traced step (and the candidates' distance), m."""
+    trace_steps: int = 8
+    """Steps of the traced path ahead."""
+    carrot_time: float = 0.3
+    """The aim point is this many seconds of flight ahead along the traced path, s."""
+    n_dirs: int = 32
+    """Candidate headings, evenly spaced."""
+    predict: float = 0.2
+    """Lead time, s: the path is traced from where the drone will be (pos + predict * vel), since the
+    velocity loop takes about 1 / kp_vel_xy = 0.31 s to follow a new command. Without it the expert
+    dithers on ridges of the field (equal ways round an obstacle) and can fly into the obstacle."""
+
+    def __post_init__(self) -> None:
+        base.positive(self, "speed", "min_speed", "a_lat", "brake", "drone_radius", "resolution", "step",
+                      "carrot_time")
+        base.non_negative(self, "margin", "predict")
+        base.positive_int(self, "n_dirs", "trace_steps")
+        if self.min_speed > self.speed:
+            raise base.ConfigError(self, "min_speed", f"{self.min_speed} m/s is above speed {self.speed} m/s")
+
+
+@dataclass(frozen=True)
+class ImitationConfig:
+    """DAgger (Ross et al. 2011): fly a mix of expert and student, label every visited state with the
+    expert's action, fit the student's mean action to all labels gathered so far, repeat.
+
+    The student is the PPO actor of the run's [ppo] config, so PPO can fine-tune it afterwards.
+    """
+
+    iterations: int = 20
+    """DAgger rounds."""
+    steps_per_iteration: int = 200
+    """Control steps per round for every drone (frames per round = this x num_envs)."""
+    beta0: float = 1.0
+    """Probability that the expert flies (instead of the student) in round 0."""
+    beta_decay: float = 0.7
+    """beta_k = beta0 * beta_decay^k."""
+    epochs: int = 4
+    """Passes over the aggregated data per round."""
+    minibatch_size: int = 4096
+    """Samples per gradient step."""
+    lr: float = 1e-3
+    """Adam learning rate."""
+    max_samples: int = 3_000_000
+    """Aggregated data kept (oldest dropped first), samples."""
+    eval_every: int = 2
+    """Evaluate the student every this many rounds (0: only at the end)."""
+    ppo_std: float = 0.1
+    """Exploration std (action units) the actor starts PPO fine-tuning with, after DAgger."""
+    critic_warmup: int = 5
+    """First PPO iterations after DAgger that train only the critic (the actor waits for useful advantages)."""
+
+    def __post_init__(self) -> None:
+        base.positive_int(self, "iterations", "steps_per_iteration", "epochs", "minibatch_size", "max_samples")
+        base.non_negative(self, "eval_every")
+        base.in_range(self, "beta0", 0.0, 1.0)
+        base.in_range(self, "beta_decay", 0.0, 1.0)
+        base.positive(self, "lr", "ppo_std")
+        if self.critic_warmup < 0:
+            raise base.ConfigError(self, "critic_warmup", f"must be >= 0, got {self.critic_warmup}")
+

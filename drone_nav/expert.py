@@ -1,0 +1,154 @@
+"""A privileged expert pilot: it knows the whole static map and descends its cost-to-go field.
+
+It is the teacher of :mod:`drone_nav.rl.imitation` (DAgger), and an upper reference in evaluation
+(``python -m drone_nav.eval --baseline expert``). Unlike :class:`~drone_nav.baseline.BaselinePilot`,
+which tracks one path planned from the start, it gives a sensible command from *any* state: that is
+what DAgger needs, since the student wanders off the expert's path.
+
+See :class:`~drone_nav.config.expert.ExpertConfig` for the rule. Moving cylinders are not in its map.
+All environments are handled at once: the fields are stacked (N, 2, ny, nx), padded with ``inf``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from drone_nav.config.expert import ExpertConfig
+from drone_nav.world.layout import World
+from drone_nav.world.solvable import cost_to_go
+
+
+class ExpertPilot:
+    """Cost-to-go pilot for N environments of a :class:`~drone_nav.envs.core.NavCore`
+    (see :class:`drone_nav.flights.Pilot`): ``reset(core, ids)`` builds the fields of those
+    environments' worlds; calling it gives actions (N, 2) in [-1, 1]."""
+
+    def __init__(self, cfg: ExpertConfig | None = None, cache_size: int = 256) -> None:
+        self.cfg = ExpertConfig() if cfg is None else cfg
+        self.fields: np.ndarray | None = None  # (N, 2, ny, nx) m: with the margin, without it
+        self.origin: np.ndarray | None = None  # (N, 2) m, lower-left corner of cell [0, 0]
+        self._cache: dict[int, tuple[World, np.ndarray, np.ndarray]] = {}
+        self._cache_size = cache_size
+        a = 2.0 * np.pi * np.arange(self.cfg.n_dirs) / self.cfg.n_dirs
+        self._dirs = np.stack([np.cos(a), np.sin(a)], axis=1)  # (K, 2)
+        self._frac = np.array([0.25, 0.5, 0.75, 1.0])
+        self._env = np.zeros(0, dtype=np.int64)
+
+    # ------------------------------------------------------------------------------------------ fields
+    def _world_fields(self, world: World) -> tuple[np.ndarray, np.ndarray]:
+        hit = self._cache.get(id(world))
+        if hit is not None and hit[0] is world:
+            return hit[1], hit[2]
+        c = self.cfg
+        main, grid = cost_to_go(world, c.drone_radius + c.margin, c.resolution)
+        tight, _ = cost_to_go(world, c.drone_radius, c.resolution)
+        both = np.stack([main, tight]).astype(np.float32)
+        if len(self._cache) >= self._cache_size:
+            self._cache.pop(next(iter(self._cache)))
+        self._cache[id(world)] = (world, both, grid.origin)
+        return both, grid.origin
+
+    def reset(self, core: object, ids: np.ndarray) -> None:
+        """Build (or fetch) the fields of environments ``ids``' current worlds."""
+        worlds: list[World] = core.worlds  # type: ignore[attr-defined]
+        n = len(worlds)
+        ids = np.asarray(ids, dtype=np.int64).ravel()
+        new = {int(i): self._world_fields(worlds[i]) for i in ids}
+        shape = np.max([f.shape for f, _ in new.values()], axis=0)  # (2, ny, nx)
+        if self.fields is None or self.fields.shape[0] != n:
+            self.fields = np.full((n, *shape), np.inf, dtype=np.float32)
+            self.origin = np.zeros((n, 2))
+        elif np.any(self.fields.shape[1:] < shape):  # a larger world: pad every field to the new size
+            old = self.fields
+            self.fields = np.full((n, *np.maximum(shape, old.shape[1:])), np.inf, dtype=np.float32)
+            self.fields[:, :, :old.shape[2], :old.shape[3]] = old
+        for i, (f, origin) in new.items():
+            self.fields[i] = np.inf
+            self.fields[i, :, :f.shape[1], :f.shape[2]] = f
+            self.origin[i] = origin  # type: ignore[index]
+
+    def _lookup(self, which: int, env: np.ndarray, pts: np.ndarray) -> np.ndarray:
+        """Field ``which`` (0: with the margin, 1: without) of environments ``env`` (M,) at points
+        ``pts`` (M, P, 2) m; ``inf`` outside the grid."""
+        f, origin = self.fields, self.origin
+        assert f is not None and origin is not None
+        cell = np.floor((pts - origin[env][:, None, :]) / self.cfg.resolution).astype(np.int64)
+        ix, iy = cell[..., 0], cell[..., 1]
+        inside = (ix >= 0) & (ix < f.shape[3]) & (iy >= 0) & (iy < f.shape[2])
+        envb = np.broadcast_to(env[:, None], ix.shape)
+        out = np.full(ix.shape, np.inf, dtype=np.float32)
+        out[inside] = f[envb[inside], which, iy[inside], ix[inside]]
+        return out
+
+    # ------------------------------------------------------------------------------------------ commands
+    def _descend(self, pts: np.ndarray) -> np.ndarray:
+        """Best heading (M, 2) from points (M, 2): to the candidate ``step`` m away that is nearest the goal
+        by the field and reached along a free segment (margin field first, then the tight one; inside
+        both, towards the nearest free cell; zero where nothing is free)."""
+        c = self.cfg
+        m = len(pts)
+        env = np.arange(m)
+        heading = np.zeros((m, 2))
+        todo = np.ones(m, dtype=bool)
+        seg = pts[:, None, None, :] + (c.step * self._frac[None, None, :, None]) * self._dirs[None, :, None, :]
+        for which in (0, 1):
+            if not todo.any():
+                break
+            e = env[todo]
+            vals = self._lookup(which, self._env[e], seg[e].reshape(len(e), -1, 2))
+            vals = vals.reshape(len(e), c.n_dirs, len(self._frac))
+            score = np.where(np.isfinite(vals).all(axis=2), vals[..., -1], np.inf)
+            ok = np.isfinite(score).any(axis=1)
+            heading[e[ok]] = self._dirs[np.argmin(score[ok], axis=1)]
+            todo[e[ok]] = False
+        if todo.any():
+            e = env[todo]
+            vals = self._lookup(1, self._env[e], pts[e, None, :] + c.step * self._dirs[None])
+            found = np.isfinite(vals.min(axis=1))
+            heading[e[found]] = self._dirs[np.argmin(vals[found], axis=1)]
+        return heading
+
+    def velocity(self, pos_xy: np.ndarray, vel_xy: np.ndarray, goal_xy: np.ndarray,
+                 arrive_speed: float | None = None) -> np.ndarray:
+        """Commanded horizontal velocity (N, 2) m/s from positions (N, 2) m and velocities (N, 2) m/s.
+
+        Traces the descent path ``trace_steps`` x ``step`` m ahead from the predicted position, aims at the
+        point ``carrot_time`` x speed along it, and caps the speed so that every turn of the traced path can
+        be made at lateral acceleration ``a_lat``: v <= sqrt(a_lat s / theta) for a turn of theta rad at
+        s m ahead.
+        """
+        c = self.cfg
+        n = len(pos_xy)
+        self._env = np.arange(n)
+        q = pos_xy + c.predict * vel_xy
+        pts = np.empty((n, c.trace_steps + 1, 2))
+        dirs = np.empty((n, c.trace_steps, 2))
+        pts[:, 0] = q
+        for j in range(c.trace_steps):
+            dirs[:, j] = self._descend(pts[:, j])
+            pts[:, j + 1] = pts[:, j] + c.step * dirs[:, j]
+        speed_now = np.linalg.norm(vel_xy, axis=1)
+        h = np.where(speed_now[:, None] > 0.5, vel_xy / np.maximum(speed_now, 1e-9)[:, None], dirs[:, 0])
+        theta = np.arccos(np.clip(np.einsum("nk,njk->nj", h, dirs), -1.0, 1.0))  # (N, J) turn still to make
+        s_ahead = c.predict * speed_now[:, None] + c.step * np.arange(c.trace_steps)[None, :] + c.step
+        v_turn = np.sqrt(c.a_lat * s_ahead / np.maximum(theta, 1e-3)).min(axis=1)
+        speed = np.clip(v_turn, c.min_speed, c.speed)
+        if arrive_speed is not None:  # stop at the goal: brake to the arrival speed over the distance left
+            dist = np.linalg.norm(goal_xy - pos_xy, axis=1)
+            speed = np.minimum(speed, np.sqrt(arrive_speed**2 + c.brake * dist) * 0.8)
+        k = np.clip(np.round(c.carrot_time * np.maximum(speed, speed_now) / c.step).astype(np.int64),
+                    1, c.trace_steps)
+        d = pts[np.arange(n), k] - pos_xy
+        norm = np.linalg.norm(d, axis=1)
+        u = np.where(norm[:, None] > 1e-6, d / np.maximum(norm, 1e-9)[:, None], 0.0)
+        moving = np.any(dirs != 0.0, axis=(1, 2))
+        return np.where(moving[:, None], u * speed[:, None], 0.0)
+
+    def __call__(self, core: object, obs: np.ndarray) -> np.ndarray:
+        """Actions (N, 2) in [-1, 1] for :func:`drone_nav.flights.fly`."""
+        if self.fields is None:
+            raise RuntimeError("ExpertPilot: call reset(core, ids) before asking for actions")
+        env_cfg = core.env_cfg  # type: ignore[attr-defined]
+        pos = core.sim.pos[:, :2]  # type: ignore[attr-defined]
+        v = self.velocity(pos, core.sim.vel[:, :2], core.goal[:, :2], env_cfg.arrive_speed)  # type: ignore[attr-defined]
+        return np.clip(v / env_cfg.max_command_speed, -1.0, 1.0)

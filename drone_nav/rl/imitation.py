@@ -1,0 +1,141 @@
+"""DAgger: teach the ranger policy from the privileged expert, before (or instead of) PPO.
+
+Round k: N drones fly ``steps_per_iteration`` control steps, each step under the expert with
+probability beta_k = beta0 * beta_decay^k and under the student otherwise; every visited state is
+labelled with the expert's action; the student's mean action is fitted (mean squared error, in
+action units) to all labels gathered so far. The student is the PPO actor, so what comes out is an
+ordinary checkpoint that eval, export and ``train --init-from`` take. The expert sees the whole
+map; the student sees only its observation (goal vector, velocity, range rays).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from drone_nav import task
+from drone_nav.config.env import EnvConfig
+from drone_nav.config.expert import ExpertConfig, ImitationConfig
+from drone_nav.config.ppo import PPOConfig
+from drone_nav.envs.core import NavCore, WorldSource
+from drone_nav.expert import ExpertPilot
+from drone_nav.rl.evaluate import EvalResult, evaluate
+from drone_nav.rl.policy import PolicyPilot
+from drone_nav.rl.ppo import RunningStats, iteration_seed
+from drone_nav.world.layout import World
+
+
+@dataclass
+class DaggerLog:
+    """Per-round figures (one entry per round)."""
+
+    rounds: list[dict[str, float]] = field(default_factory=list)
+
+
+def _mean_net(actor: torch.nn.Module) -> torch.nn.Module:
+    """The MLP that gives the actor's mean action ("loc")."""
+    return actor[0].module[0]  # type: ignore[index]
+
+
+def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, icfg: ImitationConfig,
+           expert_cfg: ExpertConfig, actor: torch.nn.Module, stats: RunningStats | None, *,
+           eval_core: NavCore | None = None, progress: bool = True,
+           on_round: Callable[[dict[str, float]], None] | None = None) -> DaggerLog:
+    """Train ``actor`` (in place) by DAgger; ``stats`` (if given) is filled from round 0's observations
+    and then kept fixed. ``on_round`` gets each round's figures (frames, time, losses, success)."""
+    if env_cfg.obs_mode != "ranger":
+        raise ValueError("DAgger needs obs_mode = 'ranger': the 4-D paper observation cannot see obstacles")
+    n = ppo_cfg.num_envs
+    seed = ppo_cfg.seed
+    core = NavCore(world, n, env_cfg=env_cfg, nthread=ppo_cfg.env_threads, seed=iteration_seed(seed, 0, 7))
+    expert = ExpertPilot(expert_cfg)
+    rng = np.random.default_rng(iteration_seed(seed, 0, 8))
+    gen = torch.Generator().manual_seed(iteration_seed(seed, 0, 9))
+    net = _mean_net(actor)
+    opt = torch.optim.Adam(net.parameters(), lr=icfg.lr)
+    d = env_cfg.obs_dim
+    buf_obs = torch.zeros((icfg.max_samples, d))
+    buf_act = torch.zeros((icfg.max_samples, 2))
+    size = head = 0
+    loc, scale = torch.zeros(d), torch.ones(d)
+    log = DaggerLog()
+    obs = core.reset()
+    expert.reset(core, np.arange(n))
+    frames, wall = 0, 0.0
+    bar = tqdm(total=icfg.iterations * icfg.steps_per_iteration * n, unit="frame", unit_scale=True,
+               dynamic_ncols=True, disable=not progress, desc="DAgger")
+    for k in range(icfg.iterations):
+        t0 = time.perf_counter()
+        beta = icfg.beta0 * icfg.beta_decay**k
+        pilot = PolicyPilot(actor, loc, scale, env_cfg, ppo_cfg)
+        outcomes: list[int] = []
+        rows_obs, rows_act = [], []
+        for _ in range(icfg.steps_per_iteration):
+            label = expert(core, obs)
+            rows_obs.append(obs.copy())
+            rows_act.append(label)
+            if beta >= 1.0:
+                action = label
+            else:
+                mine = pilot.act(obs)
+                action = np.where((rng.random(n) < beta)[:, None], label, mine)
+            obs, _, _, code = core.step(action)
+            ended = np.flatnonzero(code != task.RUNNING)
+            if ended.size:
+                outcomes.extend(code[ended].tolist())
+                obs = core.reset(ended)
+                expert.reset(core, ended)
+        new_obs = torch.as_tensor(np.concatenate(rows_obs), dtype=torch.float32)
+        new_act = torch.as_tensor(np.concatenate(rows_act), dtype=torch.float32)
+        if k == 0 and stats is not None:  # standardisation from the expert's own flights, then fixed
+            stats.update(new_obs.double())
+            loc, scale = stats.loc_scale()
+        m = len(new_obs)
+        idx = (head + torch.arange(m)) % icfg.max_samples
+        buf_obs[idx], buf_act[idx] = new_obs, new_act
+        head = (head + m) % icfg.max_samples
+        size = min(size + m, icfg.max_samples)
+        t_collect = time.perf_counter() - t0
+        # ---- fit the mean action to every label so far
+        t1 = time.perf_counter()
+        losses = []
+        x_all, y_all = (buf_obs[:size] - loc) / scale, buf_act[:size]
+        for _ in range(icfg.epochs):
+            perm = torch.randperm(size, generator=gen)
+            for j in range(0, size, icfg.minibatch_size):
+                b = perm[j:j + icfg.minibatch_size]
+                loss = torch.nn.functional.mse_loss(net(x_all[b]), y_all[b])
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+                losses.append(float(loss.detach()))
+        t_fit = time.perf_counter() - t1
+        frames += m
+        wall += t_collect + t_fit
+        out = np.asarray(outcomes)
+        row: dict[str, float] = {
+            "round": k, "frames": frames, "time_s": round(wall, 3), "beta": beta, "samples": size,
+            "loss": float(np.mean(losses[-max(1, len(losses) // icfg.epochs):])),
+            "flown_success": float(np.mean(out == task.ARRIVED)) if out.size else math.nan,
+            "flown_collision": float(np.mean(out == task.COLLISION)) if out.size else math.nan,
+            "collect_s": round(t_collect, 3), "fit_s": round(t_fit, 3)}
+        last = k == icfg.iterations - 1
+        if eval_core is not None and (last or (icfg.eval_every and (k + 1) % icfg.eval_every == 0)):
+            ev: EvalResult = evaluate(eval_core, PolicyPilot(actor, loc, scale, env_cfg, ppo_cfg),
+                                      seed=ppo_cfg.eval_seed)
+            row.update(eval_success=ev.success, eval_collision=ev.collision,
+                       eval_time_to_goal=ev.mean_time_to_goal)
+        log.rounds.append(row)
+        if on_round is not None:
+            on_round(row)
+        bar.update(m)
+        bar.set_postfix(loss=f"{row['loss']:.4f}", beta=f"{beta:.2f}",
+                        eval=f"{row.get('eval_success', float('nan')):.2f}", refresh=False)
+    bar.close()
+    return log

@@ -1,0 +1,192 @@
+"""The privileged cost-to-go expert and DAgger (the generalist's teacher), with real MuJoCo flights."""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from conftest import tiny_preset
+
+from drone_nav import task
+from drone_nav.config import ConfigError
+from drone_nav.config.env import EnvConfig
+from drone_nav.config.expert import ExpertConfig, ImitationConfig
+from drone_nav.config.ppo import PPOConfig
+from drone_nav.config.world import WorldConfig
+from drone_nav.envs.core import MixedWorlds, NavCore
+from drone_nav.expert import ExpertPilot
+from drone_nav.flights import fly
+from drone_nav.rl.checkpoint import load_checkpoint
+from drone_nav.rl.policy import PolicyPilot
+from drone_nav.world import World, generate
+from drone_nav.world.solvable import cost_to_go, occupancy_grid
+
+
+def _open_world(bounds: tuple[float, float, float, float] = (-2.0, -2.0, 14.0, 14.0)) -> World:
+    return World(name="open", bounds=np.array(bounds), start=np.array([0.0, 0.0, 1.0]),
+                 goal=np.array([10.0, 10.0, 1.0]), goal_radius=0.5)
+
+
+def test_cost_to_go_is_the_grid_distance_to_the_goal() -> None:
+    w = _open_world()
+    field, grid = cost_to_go(w, 0.36, 0.1)
+    assert field.shape == grid.blocked.shape
+    assert np.all(np.isinf(field[grid.blocked])) and np.all(np.isfinite(field[~grid.blocked]))
+    gy, gx = grid.cell_of(w.goal[:2])
+    assert field[gy, gx] == 0.0
+    # Open space: the octile distance (8-connected moves), e.g. from the start: 100 diagonal cells.
+    sy, sx = grid.cell_of(w.start[:2])
+    dx, dy = abs(sx - gx), abs(sy - gy)
+    assert field[sy, sx] == pytest.approx(0.1 * (max(dx, dy) + (math.sqrt(2) - 1) * min(dx, dy)), rel=1e-9)
+
+
+def test_cost_to_go_goes_around_a_wall_of_cylinders() -> None:
+    # A wall of posts across x = 5 with one gap near y = 12: the field from the start must be a detour.
+    ys = [y for y in np.arange(-1.5, 14.0, 0.5) if not 11.0 < y < 13.5]
+    cyl = np.array([[5.0, y, 0.3, 2.0] for y in ys])
+    w = _open_world().replace(cylinders=cyl)
+    field, grid = cost_to_go(w, 0.36, 0.1)
+    sy, sx = grid.cell_of(w.start[:2])
+    straight = np.hypot(10.0, 10.0)
+    via_gap = np.hypot(5.0, 12.2) + np.hypot(5.0, 2.2)
+    assert field[sy, sx] > straight + 1.0
+    assert field[sy, sx] == pytest.approx(via_gap, rel=0.08)  # octile grid: <= 8 % over Euclidean
+
+
+@pytest.mark.parametrize("style", ["random", "lattice", "corridor"])
+def test_expert_flies_dense_worlds_without_a_collision(style: str) -> None:
+    world = generate(WorldConfig(style=style, count=34), np.random.default_rng(11))
+    core = NavCore(world, 8, seed=0)
+    f = fly(core, ExpertPilot())
+    assert np.all(f.outcome == task.ARRIVED), f"outcomes {f.outcome.tolist()}"
+    # Faster than the paper's 3 m/s baseline at its peak, even among 34 posts (its turn law slows it there).
+    assert np.linalg.norm(f.vel[..., :2], axis=-1).max() > 4.0
+
+
+def test_expert_stops_at_the_goal_when_arrival_needs_low_speed() -> None:
+    world = generate(WorldConfig(style="random", count=20), np.random.default_rng(3))
+    core = NavCore(world, 4, env_cfg=EnvConfig(arrive_speed=0.5), seed=0)
+    f = fly(core, ExpertPilot())
+    assert np.all(f.outcome == task.ARRIVED)
+
+
+def test_expert_fields_follow_each_environments_own_world() -> None:
+    """Different worlds (and arena sizes) per environment: each drone's field is its own world's."""
+    small = _open_world((-2.0, -2.0, 12.0, 12.0))
+    big = generate(WorldConfig(style="cluster", count=25), np.random.default_rng(5))
+    core = NavCore([small, big], 4, seed=0)
+    core.reset()
+    pilot = ExpertPilot()
+    pilot.reset(core, np.arange(4))
+    cfg = pilot.cfg
+    for i, w in enumerate(core.worlds):
+        own, _ = cost_to_go(w, cfg.drone_radius + cfg.margin, cfg.resolution)
+        got = pilot.fields[i, 0, :own.shape[0], :own.shape[1]]
+        np.testing.assert_array_equal(np.isfinite(got), np.isfinite(own))
+        assert np.all(np.isinf(pilot.fields[i, 0, own.shape[0]:])) and np.all(np.isinf(pilot.fields[i, 0, :, own.shape[1]:]))
+    # A new world for one environment only re-builds that one.
+    before = pilot.fields[1].copy()
+    pilot.reset(core, np.array([0]))
+    np.testing.assert_array_equal(pilot.fields[1], before)
+
+
+def test_expert_refuses_to_fly_before_reset() -> None:
+    core = NavCore(_open_world(), 1, seed=0)
+    obs = core.reset()
+    with pytest.raises(RuntimeError, match="reset"):
+        ExpertPilot()(core, obs)
+
+
+@pytest.mark.parametrize(("cls", "field", "value"), [(ExpertConfig, "speed", -1.0), (ExpertConfig, "n_dirs", 0),
+                                                     (ExpertConfig, "min_speed", 9.0),
+                                                     (ImitationConfig, "beta_decay", 1.5),
+                                                     (ImitationConfig, "critic_warmup", -1)])
+def test_configs_reject_bad_values(cls: type, field: str, value: object) -> None:
+    with pytest.raises(ConfigError, match=field):
+        cls(**{field: value})
+
+
+def test_occupancy_of_the_expert_matches_the_planner() -> None:
+    """The expert's field is blocked exactly where the baseline planner's grid is (same rasteriser)."""
+    world = generate(WorldConfig(style="gaps", count=25), np.random.default_rng(2))
+    field, grid = cost_to_go(world, 0.6, 0.1)
+    np.testing.assert_array_equal(grid.blocked, occupancy_grid(world, 0.6, 0.1).blocked)
+    assert np.all(np.isinf(field[grid.blocked]))
+
+
+# ------------------------------------------------------------------------------------------------- DAgger
+def test_dagger_teaches_a_policy_that_flies_unseen_worlds() -> None:
+    """A few DAgger rounds on mixed worlds: the student (ranger observation only) reaches goals of worlds it
+    never trained on, where the same network untrained does not."""
+    from drone_nav.rl.imitation import dagger
+    from drone_nav.rl.models import make_actor
+    from drone_nav.rl.ppo import RunningStats
+    from torchrl.data import Bounded
+
+    env_cfg = EnvConfig(obs_mode="ranger", n_rays=16, max_episode_steps=300)
+    ppo_cfg = PPOConfig(num_envs=16, frames_per_batch=1600, minibatch_size=800, total_frames=1600, seed=3)
+    source = MixedWorlds(WorldConfig(), ("random", "cluster"), 6, 12)
+    torch.manual_seed(0)
+    actor = make_actor(ppo_cfg, env_cfg.obs_dim, Bounded(low=-1.0, high=1.0, shape=(2,), dtype=torch.float32))
+    stats = RunningStats(env_cfg.obs_dim)
+    held_out = NavCore(MixedWorlds(WorldConfig(), ("random", "cluster"), 10, 10), 32, env_cfg=env_cfg, seed=99)
+
+    def success(pilot: PolicyPilot) -> float:
+        held_out.seed(99)
+        return float(np.mean(fly(held_out, pilot).outcome == task.ARRIVED))
+
+    loc, scale = stats.loc_scale()
+    untrained = success(PolicyPilot(actor, loc, scale, env_cfg, ppo_cfg))
+    icfg = ImitationConfig(iterations=10, steps_per_iteration=200, beta_decay=0.6, epochs=8, minibatch_size=1024,
+                           eval_every=0)
+    log = dagger(source, env_cfg, ppo_cfg, icfg, ExpertConfig(speed=5.0), actor, stats, progress=False)
+    assert len(log.rounds) == 10 and log.rounds[-1]["frames"] == 10 * 200 * 16
+    assert log.rounds[-1]["loss"] < 0.5 * log.rounds[0]["loss"]
+    loc, scale = stats.loc_scale()
+    taught = success(PolicyPilot(actor, loc, scale, env_cfg, ppo_cfg))
+    assert untrained == 0.0
+    assert taught >= 0.3, f"student success {taught}"  # measured: 0.5 on 16 episodes after these 32k frames
+
+
+def test_train_with_an_imitation_preset(tmp_path: Path) -> None:
+    """[imitation] in a preset: DAgger first (dagger.csv, checkpoints/dagger.pt), then PPO whose critic-only
+    warm-up leaves the imitated actor and its observation standardisation untouched."""
+    from drone_nav.train import main
+
+    preset = tmp_path / "dagger.toml"
+    preset.write_text(tiny_preset(total_frames=320).replace("[env]\n", "[env]\nobs_mode = \"ranger\"\nn_rays = 8\n")
+                      + "[imitation]\niterations = 2\nsteps_per_iteration = 20\neval_every = 1\ncritic_warmup = 2\n"
+                        "[imitation.expert]\nspeed = 4.0\n")
+    run = tmp_path / "run"
+    summary = main(["--preset-file", str(preset), "--run-dir", str(run), "--no-progress"])
+    assert summary["iterations"] == 2
+    with open(run / "dagger.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["round"]) for r in rows] == [0, 1] and rows[-1]["eval_success"] != ""
+    imitated, final = load_checkpoint(run / "checkpoints" / "dagger.pt"), load_checkpoint(run / "checkpoints" / "latest.pt")
+    assert imitated["iteration"] == 0 and final["iteration"] == 2
+    for k, v in imitated["actor"].items():
+        if "log_std" not in k:
+            torch.testing.assert_close(final["actor"][k], v, rtol=0, atol=0, msg=f"actor {k} moved during warm-up")
+    for k, v in imitated["obs_stats"].items():
+        torch.testing.assert_close(final["obs_stats"][k], v, rtol=0, atol=0)
+    assert any(not torch.equal(final["critic"][k], v) for k, v in imitated["critic"].items())
+    assert len(imitated["history"]["dagger"]) == 2
+
+
+def test_imitation_preset_errors_are_clear(tmp_path: Path) -> None:
+    from drone_nav.train import main
+
+    bad = tmp_path / "bad.toml"
+    bad.write_text(tiny_preset() + "[imitation]\nrounds = 3\n")
+    with pytest.raises(ConfigError, match="rounds"):
+        main(["--preset-file", str(bad), "--run-dir", str(tmp_path / "r1"), "--no-progress"])
+    paper = tmp_path / "paper_obs.toml"
+    paper.write_text(tiny_preset() + "[imitation]\niterations = 1\n")
+    with pytest.raises(ConfigError, match="ranger"):
+        main(["--preset-file", str(paper), "--run-dir", str(tmp_path / "r2"), "--no-progress"])
+    assert not (tmp_path / "r1").exists() and not (tmp_path / "r2").exists()
