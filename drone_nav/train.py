@@ -204,6 +204,9 @@ def resolve_config(args: TrainArgs) -> dict[str, Any]:
     out = {"preset": str(preset_path), "ppo": PPOConfig.from_dict(ppo_d).to_dict(),
            "env": json.loads(json.dumps(asdict(env_cfg))), "world_source": source,
            "control_period": 1.0 / DroneConfig().controller.velocity_hz}
+    if ppo_d["total_frames"] == 0 and (preset.get("imitation") is None or args.init_from is not None):
+        raise ConfigError("PPOConfig", "total_frames", "0 (no PPO) only makes sense after DAgger: give a preset "
+                          "with an [imitation] table (and no --init-from), or a budget of at least one batch")
     if preset.get("imitation") is not None and args.init_from is None:
         icfg, ecfg = imitation_configs(preset["imitation"])
         if env_cfg.obs_mode != "ranger":
@@ -338,8 +341,6 @@ def train(args: TrainArgs) -> dict[str, Any]:
     metrics_file, metrics = open_metrics(run_dir / "metrics.csv", start_iter)
     writer = make_writer(run_dir)
     last_eval: EvalResult | None = None
-    bar = tqdm(total=cfg.iterations * cfg.frames_per_batch, initial=frames, unit="frame", unit_scale=True,
-               dynamic_ncols=True, disable=not args.progress)
     done_here = 0  # iterations run by this invocation
     last = start_iter
 
@@ -352,13 +353,18 @@ def train(args: TrainArgs) -> dict[str, Any]:
                             "best_time": best_time, "solved_s": solved_s}}
 
     warmup = 0  # PPO iterations that train only the critic (after DAgger)
+    dagger_summary: dict[str, Any] | None = None
     if "imitation" in config:
         icfg, ecfg = imitation_configs(config["imitation"])
         warmup = icfg.critic_warmup
         if ckpt is None:
             best_success, best_time, wall = _run_dagger(run_dir, world, env_cfg, cfg, icfg, ecfg, actor, stats,
                                                         eval_core, args.progress, collection, state)
+            dagger_summary = {"frames": icfg.iterations * icfg.steps_per_iteration * cfg.num_envs, "time_s": wall,
+                              "eval_success": best_success, "eval_time_to_goal": best_time}
 
+    bar = tqdm(total=cfg.iterations * cfg.frames_per_batch, initial=frames, unit="frame", unit_scale=True,
+               dynamic_ncols=True, disable=not args.progress)
     for it in range(start_iter, cfg.iterations):
         # ---- collect: every drone restarts (reseeded from (seed, it)), steps_per_env steps each
         t0 = time.perf_counter()
@@ -476,7 +482,8 @@ def train(args: TrainArgs) -> dict[str, Any]:
     plot_reward_curve(returns, run_dir / "reward_curve.png")
     return {"run_dir": str(run_dir), "iterations": last, "frames": frames, "time_s": wall,
             "fps": frames / wall if wall else float("nan"), "best_success": best_success, "solved_s": solved_s,
-            "last_eval": last_eval.to_dict() if last_eval else None, "backend": backend}
+            "last_eval": last_eval.to_dict() if last_eval else None, "backend": backend,
+            **({"dagger": dagger_summary} if dagger_summary else {})}
 
 
 def _run_dagger(run_dir: Path, world: Any, env_cfg: EnvConfig, cfg: PPOConfig, icfg: ImitationConfig,

@@ -141,11 +141,11 @@ def test_dagger_teaches_a_policy_that_flies_unseen_worlds() -> None:
 
     loc, scale = stats.loc_scale()
     untrained = success(PolicyPilot(actor, loc, scale, env_cfg, ppo_cfg))
-    icfg = ImitationConfig(iterations=10, steps_per_iteration=200, beta_decay=0.6, epochs=8, minibatch_size=1024,
+    icfg = ImitationConfig(iterations=10, steps_per_iteration=200, beta_decay=0.6, fit_steps=150, minibatch_size=1024,
                            eval_every=0)
     log = dagger(source, env_cfg, ppo_cfg, icfg, ExpertConfig(speed=5.0), actor, stats, progress=False)
     assert len(log.rounds) == 10 and log.rounds[-1]["frames"] == 10 * 200 * 16
-    assert log.rounds[-1]["loss"] < 0.5 * log.rounds[0]["loss"]
+    assert log.rounds[-1]["loss"] < 0.02  # mean squared action error: RMS < 1.4 m/s per axis
     loc, scale = stats.loc_scale()
     taught = success(PolicyPilot(actor, loc, scale, env_cfg, ppo_cfg))
     assert untrained == 0.0
@@ -190,3 +190,25 @@ def test_imitation_preset_errors_are_clear(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="ranger"):
         main(["--preset-file", str(paper), "--run-dir", str(tmp_path / "r2"), "--no-progress"])
     assert not (tmp_path / "r1").exists() and not (tmp_path / "r2").exists()
+
+
+def test_dagger_only_run_and_zero_budget_rules(tmp_path: Path) -> None:
+    """total_frames = 0: DAgger alone gives the run's checkpoints; without [imitation] it is refused."""
+    from drone_nav.rl.policy import PolicyPilot
+    from drone_nav.train import main
+
+    ranger = tiny_preset().replace("[env]\n", "[env]\nobs_mode = \"ranger\"\nn_rays = 8\n").replace(
+        "total_frames = 320", "total_frames = 0")
+    preset = tmp_path / "only.toml"
+    preset.write_text(ranger + "[imitation]\niterations = 1\nsteps_per_iteration = 20\n")
+    run = tmp_path / "run"
+    summary = main(["--preset-file", str(preset), "--run-dir", str(run), "--no-progress"])
+    assert summary["iterations"] == 0 and summary["dagger"]["frames"] == 20 * 4
+    assert 0.0 <= summary["best_success"] <= 1.0
+    pilot = PolicyPilot.from_checkpoint(run / "checkpoints" / "best.pt")  # eval/export take it as any other
+    assert pilot.act(np.zeros((2, pilot.env_cfg.obs_dim), dtype=np.float32)).shape == (2, 2)
+    no_dagger = tmp_path / "zero.toml"
+    no_dagger.write_text(ranger)
+    with pytest.raises(ConfigError, match="total_frames"):
+        main(["--preset-file", str(no_dagger), "--run-dir", str(tmp_path / "r0"), "--no-progress"])
+    assert not (tmp_path / "r0").exists()

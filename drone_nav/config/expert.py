@@ -70,8 +70,9 @@ class ImitationConfig:
     """Probability that the expert flies (instead of the student) in round 0."""
     beta_decay: float = 0.7
     """beta_k = beta0 * beta_decay^k."""
-    epochs: int = 4
-    """Passes over the aggregated data per round."""
+    fit_steps: int = 300
+    """Gradient steps per round, each on ``minibatch_size`` samples drawn from all data so far (a fixed
+    cost per round: epochs over the whole aggregate would grow with every round)."""
     minibatch_size: int = 4096
     """Samples per gradient step."""
     lr: float = 1e-3
@@ -86,7 +87,7 @@ class ImitationConfig:
     """First PPO iterations after DAgger that train only the critic (the actor waits for useful advantages)."""
 
     def __post_init__(self) -> None:
-        base.positive_int(self, "iterations", "steps_per_iteration", "epochs", "minibatch_size", "max_samples")
+        base.positive_int(self, "iterations", "steps_per_iteration", "fit_steps", "minibatch_size", "max_samples")
         base.non_negative(self, "eval_every")
         base.in_range(self, "beta0", 0.0, 1.0)
         base.in_range(self, "beta_decay", 0.0, 1.0)

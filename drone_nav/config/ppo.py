@@ -30,7 +30,8 @@ class PPOConfig:
     num_envs. Every drone is reset at the start of each iteration (Algorithm 1 line 4), so keep
     frames_per_batch / num_envs >= the episode limit to let every drone fly one full-length episode."""
     total_frames: int = 10_000_000
-    """Training budget, frames (Table 2 "max steps"); rounded down to whole iterations."""
+    """Training budget, frames (Table 2 "max steps"); rounded down to whole iterations. 0 (no PPO) is
+    allowed only after DAgger (a preset's ``[imitation]`` table)."""
     epochs: int = 4
     """Passes over each batch per iteration (Table 2 "parameter update times per iteration")."""
     minibatch_size: int = 6_400
@@ -90,8 +91,8 @@ class PPOConfig:
     """MuJoCo batch threads for the physics (0: in the calling thread)."""
 
     def __post_init__(self) -> None:
-        base.positive_int(self, "num_envs", "frames_per_batch", "total_frames", "epochs", "minibatch_size",
-                          "eval_episodes", "torch_threads")
+        base.positive_int(self, "num_envs", "frames_per_batch", "epochs", "minibatch_size", "eval_episodes",
+                          "torch_threads")
         for f in ("seed", "eval_every", "eval_seed", "env_threads"):
             v = getattr(self, f)
             if not isinstance(v, int) or isinstance(v, bool) or v < 0:
@@ -117,7 +118,9 @@ class PPOConfig:
         if self.frames_per_batch % self.minibatch_size:
             raise base.ConfigError(self, "minibatch_size", f"{self.minibatch_size} does not divide "
                                    f"frames_per_batch = {self.frames_per_batch}")
-        if self.total_frames < self.frames_per_batch:
+        if not isinstance(self.total_frames, int) or isinstance(self.total_frames, bool) or self.total_frames < 0:
+            raise base.ConfigError(self, "total_frames", f"must be an integer >= 0, got {self.total_frames!r}")
+        if 0 < self.total_frames < self.frames_per_batch:
             raise base.ConfigError(self, "total_frames", f"{self.total_frames} is less than one batch "
                                    f"(frames_per_batch = {self.frames_per_batch})")
 

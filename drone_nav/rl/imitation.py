@@ -3,7 +3,7 @@
 Round k: N drones fly ``steps_per_iteration`` control steps, each step under the expert with
 probability beta_k = beta0 * beta_decay^k and under the student otherwise; every visited state is
 labelled with the expert's action; the student's mean action is fitted (mean squared error, in
-action units) to all labels gathered so far. The student is the PPO actor, so what comes out is an
+action units) to all labels gathered so far (``fit_steps`` minibatches drawn from them). The student is the PPO actor, so what comes out is an
 ordinary checkpoint that eval, export and ``train --init-from`` take. The expert sees the whole
 map; the student sees only its observation (goal vector, velocity, range rays).
 """
@@ -105,23 +105,21 @@ def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, i
         # ---- fit the mean action to every label so far
         t1 = time.perf_counter()
         losses = []
-        x_all, y_all = (buf_obs[:size] - loc) / scale, buf_act[:size]
-        for _ in range(icfg.epochs):
-            perm = torch.randperm(size, generator=gen)
-            for j in range(0, size, icfg.minibatch_size):
-                b = perm[j:j + icfg.minibatch_size]
-                loss = torch.nn.functional.mse_loss(net(x_all[b]), y_all[b])
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                opt.step()
-                losses.append(float(loss.detach()))
+        x_all, y_all = (buf_obs[:size] - loc) / scale, buf_act[:size]  # (standardised once per round)
+        for _ in range(icfg.fit_steps):
+            b = torch.randint(size, (min(icfg.minibatch_size, size),), generator=gen)
+            loss = torch.nn.functional.mse_loss(net(x_all[b]), y_all[b])
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            losses.append(float(loss.detach()))
         t_fit = time.perf_counter() - t1
         frames += m
         wall += t_collect + t_fit
         out = np.asarray(outcomes)
         row: dict[str, float] = {
             "round": k, "frames": frames, "time_s": round(wall, 3), "beta": beta, "samples": size,
-            "loss": float(np.mean(losses[-max(1, len(losses) // icfg.epochs):])),
+            "loss": float(np.mean(losses[-max(1, len(losses) // 4):])),  # the round's last quarter
             "flown_success": float(np.mean(out == task.ARRIVED)) if out.size else math.nan,
             "flown_collision": float(np.mean(out == task.COLLISION)) if out.size else math.nan,
             "collect_s": round(t_collect, 3), "fit_s": round(t_fit, 3)}
