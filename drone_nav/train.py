@@ -212,6 +212,8 @@ def resolve_config(args: TrainArgs) -> dict[str, Any]:
         if env_cfg.obs_mode != "ranger":
             raise ConfigError("preset", "imitation", "DAgger needs [env] obs_mode = 'ranger'")
         out["imitation"] = {**asdict(icfg), "expert": asdict(ecfg)}
+        out["freeze_obs_stats"] = True
+        out["critic_warmup"] = icfg.critic_warmup
     return out
 
 
@@ -309,8 +311,10 @@ def train(args: TrainArgs) -> dict[str, Any]:
     stats = ppo.RunningStats(obs_dim) if cfg.normalize_obs else None
     start_iter, frames, wall, returns, best_success, solved_s = 0, 0, 0.0, [], -1.0, None
     best_time = math.inf  # tie-break of best.pt: at equal success, the faster policy
-    if ckpt is None and args.init_from is not None:
-        _init_from(args.init_from, actor, critic, stats)
+    # A DAgger student keeps the standardisation it was fit under, and V is fitted before the actor moves.
+    if ckpt is None and args.init_from is not None and _init_from(args.init_from, actor, critic, stats):
+        config["freeze_obs_stats"] = True
+        config["critic_warmup"] = ImitationConfig().critic_warmup
     if ckpt is not None:
         actor.load_state_dict(ckpt["actor"])
         critic.load_state_dict(ckpt["critic"])
@@ -352,11 +356,10 @@ def train(args: TrainArgs) -> dict[str, Any]:
                 "history": {"returns": torch.tensor(returns, dtype=torch.float64), "best_success": best_success,
                             "best_time": best_time, "solved_s": solved_s}}
 
-    warmup = 0  # PPO iterations that train only the critic (after DAgger)
+    warmup = int(config.get("critic_warmup", 0))  # PPO iterations that train only the critic (after DAgger)
     dagger_summary: dict[str, Any] | None = None
     if "imitation" in config:
         icfg, ecfg = imitation_configs(config["imitation"])
-        warmup = icfg.critic_warmup
         if ckpt is None:
             best_success, best_time, wall = _run_dagger(run_dir, world, env_cfg, cfg, icfg, ecfg, actor, stats,
                                                         eval_core, args.progress, collection, state)
@@ -409,8 +412,8 @@ def train(args: TrainArgs) -> dict[str, Any]:
             for k in logs:
                 if k in out.keys():  # noqa: SIM118
                     logs[k].append(float(out[k].detach()))
-        if stats is not None and "imitation" not in config:  # running statistics, frozen during the next
-            # collection; after DAgger they stay as the student was fit under (else its inputs shift)
+        if stats is not None and not config.get("freeze_obs_stats"):  # running statistics, frozen during the
+            # next collection; after DAgger they stay as the student was fit under (else its inputs shift)
             loc, scale = collection.obs_norm()
             stats.update(data["observation"].double() * scale.double() + loc.double())
             collection.set_obs_stats(stats)
@@ -523,7 +526,8 @@ def _run_dagger(run_dir: Path, world: Any, env_cfg: EnvConfig, cfg: PPOConfig, i
     return success, t_goal, wall
 
 
-def _init_from(path: Path, actor: torch.nn.Module, critic: torch.nn.Module, stats: ppo.RunningStats | None) -> None:
+def _init_from(path: Path, actor: torch.nn.Module, critic: torch.nn.Module, stats: ppo.RunningStats | None) -> bool:
+    """Load a checkpoint's networks and statistics; True when its observation statistics were frozen."""
     src = load_checkpoint(path)
     try:
         actor.load_state_dict(src["actor"])
@@ -533,6 +537,7 @@ def _init_from(path: Path, actor: torch.nn.Module, critic: torch.nn.Module, stat
                           f"(observation size or hidden layers differ): {str(err).splitlines()[0]}") from err
     if stats is not None and src.get("obs_stats"):
         stats.load_state_dict(src["obs_stats"])
+    return bool(src["config"].get("freeze_obs_stats") or "imitation" in src["config"])
 
 
 def _backend_description(args: TrainArgs) -> dict[str, Any]:

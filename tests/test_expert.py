@@ -87,7 +87,8 @@ def test_expert_fields_follow_each_environments_own_world() -> None:
         own, _ = cost_to_go(w, cfg.drone_radius + cfg.margin, cfg.resolution)
         got = pilot.fields[i, 0, :own.shape[0], :own.shape[1]]
         np.testing.assert_array_equal(np.isfinite(got), np.isfinite(own))
-        assert np.all(np.isinf(pilot.fields[i, 0, own.shape[0]:])) and np.all(np.isinf(pilot.fields[i, 0, :, own.shape[1]:]))
+        assert np.all(np.isinf(pilot.fields[i, 0, own.shape[0]:]))
+        assert np.all(np.isinf(pilot.fields[i, 0, :, own.shape[1]:]))
     # A new world for one environment only re-builds that one.
     before = pilot.fields[1].copy()
     pilot.reset(core, np.array([0]))
@@ -122,10 +123,11 @@ def test_occupancy_of_the_expert_matches_the_planner() -> None:
 def test_dagger_teaches_a_policy_that_flies_unseen_worlds() -> None:
     """A few DAgger rounds on mixed worlds: the student (ranger observation only) reaches goals of worlds it
     never trained on, where the same network untrained does not."""
+    from torchrl.data import Bounded
+
     from drone_nav.rl.imitation import dagger
     from drone_nav.rl.models import make_actor
     from drone_nav.rl.ppo import RunningStats
-    from torchrl.data import Bounded
 
     env_cfg = EnvConfig(obs_mode="ranger", n_rays=16, max_episode_steps=300)
     ppo_cfg = PPOConfig(num_envs=16, frames_per_batch=1600, minibatch_size=800, total_frames=1600, seed=3)
@@ -167,7 +169,8 @@ def test_train_with_an_imitation_preset(tmp_path: Path) -> None:
     with open(run / "dagger.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     assert [int(r["round"]) for r in rows] == [0, 1] and rows[-1]["eval_success"] != ""
-    imitated, final = load_checkpoint(run / "checkpoints" / "dagger.pt"), load_checkpoint(run / "checkpoints" / "latest.pt")
+    imitated = load_checkpoint(run / "checkpoints" / "dagger.pt")
+    final = load_checkpoint(run / "checkpoints" / "latest.pt")
     assert imitated["iteration"] == 0 and final["iteration"] == 2
     for k, v in imitated["actor"].items():
         if "log_std" not in k:
@@ -207,6 +210,17 @@ def test_dagger_only_run_and_zero_budget_rules(tmp_path: Path) -> None:
     assert 0.0 <= summary["best_success"] <= 1.0
     pilot = PolicyPilot.from_checkpoint(run / "checkpoints" / "best.pt")  # eval/export take it as any other
     assert pilot.act(np.zeros((2, pilot.env_cfg.obs_dim), dtype=np.float32)).shape == (2, 2)
+    # Fine-tuning the DAgger student: its standardisation stays, and the critic is warmed up first.
+    tune = tmp_path / "tune.toml"
+    tune.write_text(ranger.replace("total_frames = 0", "total_frames = 320"))
+    main(["--preset-file", str(tune), "--init-from", str(run / "checkpoints" / "best.pt"),
+          "--run-dir", str(tmp_path / "tuned"), "--no-progress"])
+    src, tuned = load_checkpoint(run / "checkpoints" / "best.pt"), load_checkpoint(tmp_path / "tuned" / "checkpoints"
+                                                                                    / "latest.pt")
+    for k, v in src["obs_stats"].items():
+        torch.testing.assert_close(tuned["obs_stats"][k], v, rtol=0, atol=0)
+    for k, v in src["actor"].items():
+        torch.testing.assert_close(tuned["actor"][k], v, rtol=0, atol=0)  # 2 iterations < 5 of warm-up
     no_dagger = tmp_path / "zero.toml"
     no_dagger.write_text(ranger)
     with pytest.raises(ConfigError, match="total_frames"):

@@ -3,8 +3,9 @@
 Round k: N drones fly ``steps_per_iteration`` control steps, each step under the expert with
 probability beta_k = beta0 * beta_decay^k and under the student otherwise; every visited state is
 labelled with the expert's action; the student's mean action is fitted (mean squared error, in
-action units) to all labels gathered so far (``fit_steps`` minibatches drawn from them). The student is the PPO actor, so what comes out is an
-ordinary checkpoint that eval, export and ``train --init-from`` take. The expert sees the whole
+action units) to all labels gathered so far (``fit_steps`` minibatches drawn from them). The student
+is the PPO actor, so what comes out is an ordinary checkpoint that eval, export and
+``train --init-from`` take. The expert sees the whole
 map; the student sees only its observation (goal vector, velocity, range rays).
 """
 
