@@ -492,38 +492,47 @@ def train(args: TrainArgs) -> dict[str, Any]:
 def _run_dagger(run_dir: Path, world: Any, env_cfg: EnvConfig, cfg: PPOConfig, icfg: ImitationConfig,
                 ecfg: ExpertConfig, actor: torch.nn.Module, stats: ppo.RunningStats | None, eval_core: NavCore,
                 progress: bool, collection: Any, state: Any) -> tuple[float, float, float]:
-    """DAgger before PPO (:mod:`drone_nav.rl.imitation`): writes ``dagger.csv`` and ``checkpoints/dagger.pt``
-    (also best.pt and latest.pt, iteration 0); returns (best success, its time to goal, wall time s)."""
+    """DAgger before PPO (:mod:`drone_nav.rl.imitation`): writes ``dagger.csv``, ``checkpoints/best.pt`` at
+    every better evaluated round (success, then time to goal), and at the end ``checkpoints/dagger.pt`` and
+    ``latest.pt`` (iteration 0); returns (best success, its time to goal, DAgger wall time s)."""
     from drone_nav.rl.imitation import dagger
 
+    with torch.no_grad():  # DAgger fits the mean only; PPO will explore around it with a small std
+        actor[0].module[1].log_std.fill_(math.log(icfg.ppo_std))  # type: ignore[index]
+    best = (-1.0, math.inf)
+
+    def snapshot(row: dict[str, float], rounds: list[dict[str, float]]) -> dict[str, Any]:
+        snap = state(0)
+        snap["wall_time"] = float(row["time_s"])
+        snap["history"].update(best_success=best[0], best_time=best[1], dagger=rounds)
+        return snap
+
+    rounds: list[dict[str, float]] = []
     with open(run_dir / "dagger.csv", "w", newline="") as f:
         writer: csv.DictWriter | None = None
 
         def on_round(row: dict[str, float]) -> None:
-            nonlocal writer
+            nonlocal writer, best
             if writer is None:
                 writer = csv.DictWriter(f, fieldnames=[*row.keys(), "eval_success", "eval_collision",
                                                        "eval_time_to_goal"], extrasaction="ignore")
                 writer.writeheader()
             writer.writerow(row)
             f.flush()
+            rounds.append(row)
+            if "eval_success" in row:
+                t = row["eval_time_to_goal"] if math.isfinite(row["eval_time_to_goal"]) else math.inf
+                if row["eval_success"] > best[0] or (row["eval_success"] == best[0] and t < best[1]):
+                    best = (float(row["eval_success"]), float(t))
+                    save_checkpoint(run_dir / "checkpoints" / "best.pt", snapshot(row, rounds))
 
         log = dagger(world, env_cfg, cfg, icfg, ecfg, actor, stats, eval_core=eval_core, progress=progress,
                      on_round=on_round)
-    last = log.rounds[-1]
-    with torch.no_grad():  # PPO explores around the imitated mean with a small std
-        actor[0].module[1].log_std.fill_(math.log(icfg.ppo_std))  # type: ignore[index]
     collection.set_obs_stats(stats)
-    success = float(last.get("eval_success", -1.0))
-    t_goal = float(last.get("eval_time_to_goal", math.inf))
-    t_goal = t_goal if math.isfinite(t_goal) else math.inf
-    wall = float(last["time_s"])
-    snapshot = state(0)
-    snapshot["wall_time"] = wall
-    snapshot["history"].update(best_success=success, best_time=t_goal, dagger=log.rounds)
-    for name in ("dagger.pt", "best.pt", "latest.pt"):
-        save_checkpoint(run_dir / "checkpoints" / name, snapshot)
-    return success, t_goal, wall
+    final = snapshot(log.rounds[-1], log.rounds)
+    for name in ("dagger.pt", "latest.pt"):
+        save_checkpoint(run_dir / "checkpoints" / name, final)
+    return best[0], best[1], float(log.rounds[-1]["time_s"])
 
 
 def _init_from(path: Path, actor: torch.nn.Module, critic: torch.nn.Module, stats: ppo.RunningStats | None) -> bool:
