@@ -141,3 +141,11 @@ def test_num_envs_override_keeps_steps_per_env() -> None:
 def test_ppo_config_rejects_bad_values(field: str, value: object) -> None:
     with pytest.raises(ConfigError, match=field):
         PPOConfig.from_dict({"num_envs": 64, field: value} if field != "frames_per_batch" else {field: value})
+
+
+@pytest.mark.parametrize("preset", sorted(p.name for p in PRESET_DIR.glob("*.toml")))
+def test_every_shipped_preset_resolves(preset: str) -> None:
+    """Each preset under train/ parses into valid configs (PPO, env, world, imitation)."""
+    cfg = resolve_config(TrainArgs(preset_file=PRESET_DIR / preset))
+    PPOConfig.from_dict(cfg["ppo"])
+    assert cfg["world_source"]["kind"] in ("default", "mixed")
