@@ -108,3 +108,26 @@ def test_partial_reset_leaves_other_delay_lines_alone() -> None:
     for a in acts[10:12]:
         seen, *_ = core.step(a)
     np.testing.assert_array_equal(seen[0], ref[0])  # env 0's delay line was not shifted by the reset
+
+
+def test_reseeded_evaluation_under_noise_repeats() -> None:
+    """Reseeding (what evaluate(core, pilot, seed) does) repeats the flights exactly, sensor noise included
+    (the noise stream used to run on across evaluations, so training-time scores moved with a frozen policy)."""
+    from drone_nav.flights import fly
+
+    cfg = EnvConfig(obs_mode="ranger", n_rays=8, max_episode_steps=60,
+                    randomization=RandomizationConfig(noise_pos=0.05, noise_vel=0.1, noise_range=0.05))
+    core = NavCore(default_world(), 4, env_cfg=cfg, seed=0)
+
+    class FromObservation:  # flies from the (noisy) observation, so the noise reaches the flight
+        def reset(self, core: NavCore, ids: np.ndarray) -> None:
+            pass
+
+        def __call__(self, core: NavCore, obs: np.ndarray) -> np.ndarray:
+            return np.clip(0.04 * obs[:, :2] + 0.05 * obs[:, 2:4] + 0.1 * obs[:, 4:6], -1.0, 1.0)
+
+    core.seed(7)
+    first = fly(core, FromObservation())
+    core.seed(7)
+    second = fly(core, FromObservation())
+    np.testing.assert_array_equal(first.pos, second.pos)

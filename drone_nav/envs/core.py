@@ -240,15 +240,17 @@ class NavCore:
 
             self.perturb = Perturbations(self.env_cfg.randomization, self.sim, self.env_cfg.obs_dim,
                                          1.0 / self.drone_cfg.controller.velocity_hz)
-            self._noise_rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(nsim + 1)[-1])
         self._rays = task.ray_directions(self.env_cfg.n_rays)
         self._rays_xy = np.ascontiguousarray(self._rays[:, :2])  # for the analytic rays
         self._ray_groups = np.zeros(mujoco.mjNGROUP, dtype=np.uint8)
         self._ray_groups[names.OBSTACLE_GROUP] = 1
 
     def seed(self, seed: int) -> None:
-        """Re-seed every environment's generator: env i uses ``SeedSequence(seed).spawn(N)[i]``."""
-        self.rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(self.nsim)]
+        """Re-seed every environment's generator: env i uses ``SeedSequence(seed).spawn(N)[i]``; the sensor
+        noise stream uses the next one (so a reseeded evaluation under noise repeats exactly)."""
+        streams = np.random.SeedSequence(seed).spawn(self.nsim + 1)
+        self.rngs = [np.random.default_rng(s) for s in streams[:-1]]
+        self._noise_rng = np.random.default_rng(streams[-1])
 
     @property
     def obs_dim(self) -> int:
