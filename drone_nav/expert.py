@@ -53,6 +53,8 @@ class ExpertPilot:
         worlds: list[World] = core.worlds  # type: ignore[attr-defined]
         n = len(worlds)
         ids = np.asarray(ids, dtype=np.int64).ravel()
+        if ids.size == 0:
+            return
         new = {int(i): self._world_fields(worlds[i]) for i in ids}
         shape = np.max([f.shape for f, _ in new.values()], axis=0)  # (2, ny, nx)
         if self.fields is None or self.fields.shape[0] != n:

@@ -192,7 +192,12 @@ def test_imitation_preset_errors_are_clear(tmp_path: Path) -> None:
     paper.write_text(tiny_preset() + "[imitation]\niterations = 1\n")
     with pytest.raises(ConfigError, match="ranger"):
         main(["--preset-file", str(paper), "--run-dir", str(tmp_path / "r2"), "--no-progress"])
-    assert not (tmp_path / "r1").exists() and not (tmp_path / "r2").exists()
+    small = tmp_path / "small.toml"
+    small.write_text(tiny_preset().replace("[env]\n", "[env]\nobs_mode = \"ranger\"\n")
+                     + "[imitation]\nsteps_per_iteration = 20\nmax_samples = 50\n")
+    with pytest.raises(ConfigError, match="max_samples"):
+        main(["--preset-file", str(small), "--run-dir", str(tmp_path / "r3"), "--no-progress"])
+    assert not any((tmp_path / r).exists() for r in ("r1", "r2", "r3"))
 
 
 def test_dagger_only_run_and_zero_budget_rules(tmp_path: Path) -> None:

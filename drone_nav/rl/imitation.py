@@ -21,6 +21,7 @@ import torch
 from tqdm.auto import tqdm
 
 from drone_nav import task
+from drone_nav.config import ConfigError
 from drone_nav.config.env import EnvConfig
 from drone_nav.config.expert import ExpertConfig, ImitationConfig
 from drone_nav.config.ppo import PPOConfig
@@ -51,8 +52,11 @@ def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, i
     """Train ``actor`` (in place) by DAgger; ``stats`` (if given) is filled from round 0's observations
     and then kept fixed. ``on_round`` gets each round's figures (frames, time, losses, success)."""
     if env_cfg.obs_mode != "ranger":
-        raise ValueError("DAgger needs obs_mode = 'ranger': the 4-D paper observation cannot see obstacles")
+        raise ConfigError(env_cfg, "obs_mode", "DAgger needs 'ranger': the 4-D paper observation cannot see obstacles")
     n = ppo_cfg.num_envs
+    if icfg.max_samples < icfg.steps_per_iteration * n:
+        raise ConfigError(icfg, "max_samples", f"{icfg.max_samples} cannot hold one round "
+                          f"(steps_per_iteration x num_envs = {icfg.steps_per_iteration * n})")
     seed = ppo_cfg.seed
     core = NavCore(world, n, env_cfg=env_cfg, nthread=ppo_cfg.env_threads, seed=iteration_seed(seed, 0, 7))
     expert = ExpertPilot(expert_cfg)
@@ -61,8 +65,9 @@ def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, i
     net = _mean_net(actor)
     opt = torch.optim.Adam(net.parameters(), lr=icfg.lr)
     d = env_cfg.obs_dim
-    buf_obs = torch.zeros((icfg.max_samples, d))
-    buf_act = torch.zeros((icfg.max_samples, 2))
+    cap = min(icfg.max_samples, icfg.iterations * icfg.steps_per_iteration * n)
+    buf_obs = torch.zeros((cap, d))  # standardised observations (the standardisation is fixed after round 0)
+    buf_act = torch.zeros((cap, 2))
     size = head = 0
     loc, scale = torch.zeros(d), torch.ones(d)
     log = DaggerLog()
@@ -98,15 +103,15 @@ def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, i
             stats.update(new_obs.double())
             loc, scale = stats.loc_scale()
         m = len(new_obs)
-        idx = (head + torch.arange(m)) % icfg.max_samples
-        buf_obs[idx], buf_act[idx] = new_obs, new_act
-        head = (head + m) % icfg.max_samples
-        size = min(size + m, icfg.max_samples)
+        idx = (head + torch.arange(m)) % cap
+        buf_obs[idx], buf_act[idx] = (new_obs - loc) / scale, new_act
+        head = (head + m) % cap
+        size = min(size + m, cap)
         t_collect = time.perf_counter() - t0
         # ---- fit the mean action to every label so far
         t1 = time.perf_counter()
         losses = []
-        x_all, y_all = (buf_obs[:size] - loc) / scale, buf_act[:size]  # (standardised once per round)
+        x_all, y_all = buf_obs[:size], buf_act[:size]
         for _ in range(icfg.fit_steps):
             b = torch.randint(size, (min(icfg.minibatch_size, size),), generator=gen)
             loss = torch.nn.functional.mse_loss(net(x_all[b]), y_all[b])
