@@ -368,7 +368,8 @@ def train(args: TrainArgs) -> dict[str, Any]:
             best_success, best_time, wall = _run_dagger(run_dir, world, env_cfg, cfg, icfg, ecfg, actor, stats,
                                                         eval_core, args.progress, collection, state)
             dagger_summary = {"frames": icfg.iterations * icfg.steps_per_iteration * cfg.num_envs, "time_s": wall,
-                              "eval_success": best_success, "eval_time_to_goal": best_time}
+                              "eval_success": best_success,
+                              "eval_time_to_goal": best_time if math.isfinite(best_time) else None}
 
     bar = tqdm(total=cfg.iterations * cfg.frames_per_batch, initial=frames, unit="frame", unit_scale=True,
                dynamic_ncols=True, disable=not args.progress)
@@ -518,8 +519,8 @@ def _run_dagger(run_dir: Path, world: Any, env_cfg: EnvConfig, cfg: PPOConfig, i
         def on_round(row: dict[str, float]) -> None:
             nonlocal writer, best
             if writer is None:
-                writer = csv.DictWriter(f, fieldnames=[*row.keys(), "eval_success", "eval_collision",
-                                                       "eval_time_to_goal"], extrasaction="ignore")
+                evals = [k for k in ("eval_success", "eval_collision", "eval_time_to_goal") if k not in row]
+                writer = csv.DictWriter(f, fieldnames=[*row.keys(), *evals], extrasaction="ignore")
                 writer.writeheader()
             writer.writerow(row)
             f.flush()

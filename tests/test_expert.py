@@ -169,6 +169,9 @@ def test_train_with_an_imitation_preset(tmp_path: Path) -> None:
     with open(run / "dagger.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     assert [int(r["round"]) for r in rows] == [0, 1] and rows[-1]["eval_success"] != ""
+    with open(run / "dagger.csv", newline="") as f:
+        header = next(csv.reader(f))
+    assert len(header) == len(set(header)), header
     imitated = load_checkpoint(run / "checkpoints" / "dagger.pt")
     final = load_checkpoint(run / "checkpoints" / "latest.pt")
     assert imitated["iteration"] == 0 and final["iteration"] == 2
