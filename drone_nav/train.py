@@ -489,7 +489,9 @@ def train(args: TrainArgs) -> dict[str, Any]:
         writer.close()
     plot_reward_curve(returns, run_dir / "reward_curve.png")
     return {"run_dir": str(run_dir), "iterations": last, "frames": frames, "time_s": wall,
-            "fps": frames / wall if wall else float("nan"), "best_success": best_success, "solved_s": solved_s,
+            "fps": frames / ppo_wall if (ppo_wall := wall - (dagger_summary or {}).get("time_s", 0.0)) > 0
+            else float("nan"),  # PPO frames over PPO time (time_s includes any DAgger phase)
+            "best_success": best_success, "solved_s": solved_s,
             "last_eval": last_eval.to_dict() if last_eval else None, "backend": backend,
             **({"dagger": dagger_summary} if dagger_summary else {})}
 
