@@ -32,7 +32,6 @@ class ExpertPilot:
         a = 2.0 * np.pi * np.arange(self.cfg.n_dirs) / self.cfg.n_dirs
         self._dirs = np.stack([np.cos(a), np.sin(a)], axis=1)  # (K, 2)
         self._frac = np.array([0.25, 0.5, 0.75, 1.0])
-        self._env = np.zeros(0, dtype=np.int64)
 
     # ------------------------------------------------------------------------------------------ fields
     def _world_fields(self, world: World) -> tuple[np.ndarray, np.ndarray]:
@@ -84,7 +83,7 @@ class ExpertPilot:
 
     # ------------------------------------------------------------------------------------------ commands
     def _descend(self, pts: np.ndarray) -> np.ndarray:
-        """Best heading (M, 2) from points (M, 2): to the candidate ``step`` m away that is nearest the goal
+        """Best heading (N, 2) from one point per environment (N, 2): to the candidate ``step`` m away nearest the goal
         by the field and reached along a free segment (margin field first, then the tight one; inside
         both, towards the nearest free cell; zero where nothing is free)."""
         c = self.cfg
@@ -97,7 +96,7 @@ class ExpertPilot:
             if not todo.any():
                 break
             e = env[todo]
-            vals = self._lookup(which, self._env[e], seg[e].reshape(len(e), -1, 2))
+            vals = self._lookup(which, e, seg[e].reshape(len(e), -1, 2))
             vals = vals.reshape(len(e), c.n_dirs, len(self._frac))
             score = np.where(np.isfinite(vals).all(axis=2), vals[..., -1], np.inf)
             ok = np.isfinite(score).any(axis=1)
@@ -105,7 +104,7 @@ class ExpertPilot:
             todo[e[ok]] = False
         if todo.any():
             e = env[todo]
-            vals = self._lookup(1, self._env[e], pts[e, None, :] + c.step * self._dirs[None])
+            vals = self._lookup(1, e, pts[e, None, :] + c.step * self._dirs[None])
             found = np.isfinite(vals.min(axis=1))
             heading[e[found]] = self._dirs[np.argmin(vals[found], axis=1)]
         return heading
@@ -121,7 +120,6 @@ class ExpertPilot:
         """
         c = self.cfg
         n = len(pos_xy)
-        self._env = np.arange(n)
         q = pos_xy + c.predict * vel_xy
         pts = np.empty((n, c.trace_steps + 1, 2))
         dirs = np.empty((n, c.trace_steps, 2))
