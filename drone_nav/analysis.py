@@ -8,6 +8,8 @@ Used by the controller tests (``tests/test_controller.py``) and the tuning scrip
 * :func:`step_metrics` is pure numpy: rise time, overshoot and steady-state error of a recorded
   step response.
 * :func:`tracking_metrics` adds the figures of the other axes (altitude and heading deviation).
+* :func:`accel_time_bound` is the flight time of an acceleration-limited point mass over a path length:
+  the evaluation's second time bound (``docs/eval.md``).
 """
 
 from __future__ import annotations
@@ -36,6 +38,21 @@ class StepResponse(NamedTuple):
     """(n,) rad, heading about world z."""
     rotor_speeds: np.ndarray
     """(n, 4) rad/s, motor-model state, Eq. (10) rotor order."""
+
+
+def accel_time_bound(length: float, v_max: float, a_max: float) -> float:
+    """Least time (s) to cover ``length`` m from rest, with speed at most ``v_max`` m/s and acceleration at
+    most ``a_max`` m/s^2 (no need to stop at the end, turns free): accelerate at ``a_max`` until ``v_max``,
+    then cruise. A lower bound on any flight of that path length that starts hovering, when ``a_max``
+    bounds the horizontal acceleration (the velocity loop clips its setpoint at ``max_acc_xy``).
+    """
+    if not (length >= 0.0 and v_max > 0.0 and a_max > 0.0):
+        raise ValueError(f"accel_time_bound: need length >= 0, v_max > 0, a_max > 0; got {length}, {v_max}, "
+                         f"{a_max}")
+    ramp = v_max * v_max / (2.0 * a_max)  # distance to reach v_max, m
+    if length <= ramp:
+        return float(np.sqrt(2.0 * length / a_max))
+    return float(v_max / a_max + (length - ramp) / v_max)
 
 
 def _crossing_time(t: np.ndarray, x: np.ndarray, level: float) -> float:

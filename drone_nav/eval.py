@@ -135,7 +135,7 @@ def _overall(rows: list[dict[str, Any]]) -> dict[str, Any]:
             "mean_time_to_goal_s": wavg("mean_time_to_goal_s"), "max_speed_mps": max(r["max_speed_mps"] for r in rows),
             "mean_speed_mps": wavg("mean_speed_mps"), "mean_path_length_m": wavg("mean_path_length_m"),
             "mean_energy_proxy": wavg("mean_energy_proxy"), "min_clearance_m": min(r["min_clearance_m"] for r in rows),
-            "time_over_bound": wavg("time_over_bound"),
+            "time_over_bound": wavg("time_over_bound"), "time_over_accel_bound": wavg("time_over_accel_bound"),
             **({"mean_overshoot_m": wavg("mean_overshoot_m"),
                 "max_overshoot_m": max((r["max_overshoot_m"] for r in rows if r["max_overshoot_m"] is not None),
                                        default=None),
@@ -166,6 +166,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
     import dataclasses
 
+    from drone_nav.analysis import accel_time_bound
     from drone_nav.baseline import BaselinePilot
     from drone_nav.config.baseline import BaselineConfig
     from drone_nav.config.env import EnvConfig, RandomizationConfig
@@ -227,6 +228,13 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             row["min_time_bound_s"] = None if length is None else length / env_cfg.speed_limit
             row["time_over_bound"] = (row["mean_time_to_goal_s"] / row["min_time_bound_s"]
                                       if row["mean_time_to_goal_s"] and row["min_time_bound_s"] else None)
+            # The same path flown from hover by a point mass at the controller's acceleration limit, to the
+            # goal disc's edge: what the airframe could do at best (the bound above ignores acceleration).
+            row["accel_bound_s"] = (None if length is None else
+                                    accel_time_bound(max(length - world.goal_radius, 0.0), env_cfg.speed_limit,
+                                                     core.drone_cfg.controller.max_acc_xy))
+            row["time_over_accel_bound"] = (row["mean_time_to_goal_s"] / row["accel_bound_s"]
+                                            if row["mean_time_to_goal_s"] and row["accel_bound_s"] else None)
             rows.append(row)
             if wi == 0:
                 first_flights[label] = flights

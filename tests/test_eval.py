@@ -10,6 +10,7 @@ import pytest
 import torch
 from conftest import tiny_preset
 
+from drone_nav.analysis import accel_time_bound
 from drone_nav.baseline import BaselinePilot, carrot
 from drone_nav.config.baseline import BaselineConfig
 from drone_nav.config.env import EnvConfig
@@ -98,12 +99,46 @@ def test_eval_cli_policy_and_baseline_side_by_side(checkpoint: Path, tmp_path: P
     assert png.stat().st_size > 10_000
 
 
+class _Straight:
+    """Full speed straight at the goal: the fastest any pilot can fly an empty arena."""
+
+    def __init__(self, speed: float) -> None:
+        self.speed = speed
+
+    def reset(self, core: NavCore, ids: np.ndarray) -> None:
+        pass
+
+    def __call__(self, core: NavCore, obs: np.ndarray) -> np.ndarray:
+        d = core.goal[:, :2] - core.sim.pos[:, :2]
+        return d / np.linalg.norm(d, axis=1, keepdims=True) * self.speed / core.env_cfg.max_command_speed
+
+
+def test_accel_bound_is_a_true_lower_bound_and_close_to_the_fastest_flight() -> None:
+    assert accel_time_bound(0.0, 8.0, 6.5) == 0.0
+    assert accel_time_bound(2.0, 8.0, 4.0) == pytest.approx(1.0)  # still accelerating: sqrt(2 L / a)
+    assert accel_time_bound(18.0, 8.0, 4.0) == pytest.approx(2.0 + 10.0 / 8.0)  # 8 m of ramp, then cruise
+    with pytest.raises(ValueError, match="a_max"):
+        accel_time_bound(10.0, 8.0, 0.0)
+    empty = default_world().with_cylinders(np.zeros((0, 4)))
+    core = NavCore(empty, 2, env_cfg=EnvConfig())
+    speed = core.env_cfg.speed_limit
+    f = fly(core, _Straight(speed))
+    assert np.all(f.outcome == 1)
+    t = f.steps * f.dt
+    length = float(np.linalg.norm(empty.goal[:2] - empty.start[:2]))
+    bound = accel_time_bound(length - empty.goal_radius, speed, core.drone_cfg.controller.max_acc_xy)
+    assert np.all(t >= bound) and np.all(t <= 1.15 * bound)  # the velocity loop's lag costs a little
+    assert np.all(t > 1.3 * length / speed)  # the issue's 1.3 x (length / Max_speed) is out of reach here
+
+
 def test_eval_plain_text_layout(tmp_path: Path) -> None:
     layout = tmp_path / "map.txt"
     layout.write_text("# two posts off the diagonal\n4, 6\n6.5, 4.5, 0.4\n")
     doc = eval_main(["--baseline", "pid", "--layout", str(layout), "--episodes", "2"])
     (w,) = doc["worlds"]
     assert w["success_rate"] == 1.0 and w["mean_path_length_m"] == pytest.approx(14.14, abs=0.6)
+    assert w["time_over_bound"] > w["time_over_accel_bound"] > 1.0
+    assert doc["overall"]["time_over_accel_bound"] == pytest.approx(w["time_over_accel_bound"])
 
 
 def test_corrupt_checkpoint_is_refused(tmp_path: Path) -> None:
