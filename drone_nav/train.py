@@ -11,6 +11,7 @@ iteration's randomness is derived from (seed, iteration) and every drone restart
 from __future__ import annotations
 
 import csv
+import dataclasses
 import datetime
 import json
 import math
@@ -155,20 +156,25 @@ def env_config_from_dict(d: dict[str, Any]) -> EnvConfig:
 def make_world(source: dict[str, Any]) -> World | MixedWorlds:
     """The training world(s) from the source: {'kind': 'default'|'style'|'file'|'mixed', ...}.
 
-    'mixed' (a preset's ``[world]`` table: ``styles``, ``count_min``, ``count_max`` and any
-    ``WorldConfig`` field) gives a new world of a random style and density every episode.
+    'mixed' (a preset's ``[world]`` table: ``styles``, ``count_min``, ``count_max``, ``levels`` (a
+    curriculum over the count, see :class:`~drone_nav.envs.core.MixedWorlds`) and any ``WorldConfig``
+    field) gives a new world of a random style and density every episode.
     """
     if source["kind"] == "mixed":
         own = ("kind", "styles", "count_min", "count_max", "random_endpoints", "min_distance", "max_distance",
-               "moving_random")
+               "moving_random", "levels")
         extra = {k: v for k, v in source.items() if k not in own}
         for k in ("bounds", "obstacle_region", "start", "goal"):
             if k in extra:
                 extra[k] = tuple(extra[k])
-        return MixedWorlds(WorldConfig(**extra), tuple(source.get("styles", WORLD_STYLES)),
-                           int(source.get("count_min", 0)), int(source.get("count_max", WorldConfig().count)),
-                           bool(source.get("random_endpoints", False)), float(source.get("min_distance", 8.0)),
-                           float(source.get("max_distance", 14.0)), bool(source.get("moving_random", False)))
+        try:
+            return MixedWorlds(WorldConfig(**extra), tuple(source.get("styles", WORLD_STYLES)),
+                               int(source.get("count_min", 0)), int(source.get("count_max", WorldConfig().count)),
+                               bool(source.get("random_endpoints", False)), float(source.get("min_distance", 8.0)),
+                               float(source.get("max_distance", 14.0)), bool(source.get("moving_random", False)),
+                               int(source.get("levels", 0)))
+        except (TypeError, ValueError) as err:  # e.g. levels above the count range, an unknown key
+            raise ConfigError("preset", "world", str(err)) from err
     if source["kind"] == "style":
         return generate(WorldConfig(style=source["style"]), np.random.default_rng(source["seed"]))
     if source["kind"] == "file":
@@ -222,8 +228,8 @@ def resolve_config(args: TrainArgs) -> dict[str, Any]:
 
 
 METRIC_FIELDS = ["iteration", "frames", "time_s", "fps", "collect_s", "update_s", "episodes", "return_mean",
-                 "success", "collision", "out_of_bounds", "timeout", "loss_objective", "loss_critic",
-                 "loss_entropy", "entropy", "lr", "action_std",
+                 "success", "collision", "out_of_bounds", "timeout", "world_cylinders", "loss_objective",
+                 "loss_critic", "loss_entropy", "entropy", "lr", "action_std",
                  *[f"reward/{k}" for k in task.REWARD_TERMS],
                  "eval_success", "eval_collision", "eval_timeout", "eval_return", "eval_time_to_goal",
                  "broadcast_s", "transfer_s", "worker_collect_s", "policy_lag"]
@@ -304,7 +310,9 @@ def train(args: TrainArgs) -> dict[str, Any]:
 
     torch.set_num_threads(cfg.torch_threads)
     torch.manual_seed(cfg.seed)
-    eval_core = NavCore(world, cfg.eval_episodes, env_cfg=env_cfg, nthread=cfg.env_threads, seed=cfg.eval_seed)
+    # Evaluation draws from the whole count range whatever the curriculum's state: the same worlds each time.
+    judged = dataclasses.replace(world, levels=0) if isinstance(world, MixedWorlds) else world
+    eval_core = NavCore(judged, cfg.eval_episodes, env_cfg=env_cfg, nthread=cfg.env_threads, seed=cfg.eval_seed)
     obs_dim = env_cfg.obs_dim
     actor = make_actor(cfg, obs_dim, Bounded(low=-1.0, high=1.0, shape=(cfg.num_envs, 2), dtype=torch.float32))
     critic = make_critic(cfg, obs_dim)
@@ -431,6 +439,7 @@ def train(args: TrainArgs) -> dict[str, Any]:
         done = flat["next", "done"].reshape(-1)
         ep_ret = flat["next", "episode_reward"].reshape(-1)[done]
         ep_out = flat["next", "outcome"].reshape(-1)[done]
+        ep_cyl = flat["next", "world_cylinders"].reshape(-1)[done].double()
         returns.extend(ep_ret.tolist())
         row: dict[str, Any] = {
             "iteration": it, "frames": frames, "time_s": round(wall, 3),
@@ -438,6 +447,7 @@ def train(args: TrainArgs) -> dict[str, Any]:
             "update_s": round(t_update, 3), "episodes": int(done.sum()), "return_mean": _mean(ep_ret),
             "success": _mean(ep_out == task.ARRIVED), "collision": _mean(ep_out == task.COLLISION),
             "out_of_bounds": _mean(ep_out == task.OUT_OF_BOUNDS), "timeout": _mean(ep_out == task.TIMEOUT),
+            "world_cylinders": _mean(ep_cyl),
             **{k: (float(np.mean(v)) if v else float("nan")) for k, v in logs.items()},
             "lr": optimizer.param_groups[0]["lr"], "action_std": float(data["scale"].mean()),
             **{f"reward/{k}": _mean(flat["next", "reward_terms", k]) for k in task.REWARD_TERMS},

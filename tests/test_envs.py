@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import warnings
 
 import gymnasium as gym
@@ -316,6 +317,63 @@ def test_mixed_worlds_draw_movers_per_episode() -> None:
     core.reset()
     for _ in range(5):
         core.step(np.zeros((8, 2)))
+
+
+def test_curriculum_bands_partition_the_count_range() -> None:
+    from drone_nav.envs import MixedWorlds
+
+    for lo, hi, levels in ((8, 40, 4), (0, 3, 4), (5, 5, 1), (10, 20, 3)):
+        src = MixedWorlds(WorldConfig(), ("random",), lo, hi, levels=levels)
+        bands = [src.count_range(k) for k in range(levels)]
+        assert bands[0][0] == lo and bands[-1][1] == hi
+        assert all(a[1] + 1 == b[0] for a, b in itertools.pairwise(bands))  # contiguous, disjoint
+        assert all(b[0] <= b[1] for b in bands)
+    src = MixedWorlds(WorldConfig(), ("random",), 8, 40, levels=4)
+    assert src.count_range(None) == (8, 40) and src.count_range(0) == (8, 15) and src.count_range(3) == (32, 40)
+    rng = np.random.default_rng(0)
+    assert all(32 <= src.sample(rng, 3).n_cylinders <= 40 for _ in range(5))
+    with pytest.raises(ValueError, match="level 4"):
+        src.count_range(4)
+    with pytest.raises(ValueError, match="levels"):
+        MixedWorlds(WorldConfig(), ("random",), 8, 10, levels=4)  # 3 counts cannot make 4 bands
+
+
+def test_curriculum_levels_follow_each_environments_results() -> None:
+    """Arrivals climb the density bands, crashes come back down; every world is drawn from its band."""
+    from drone_nav.envs import MixedWorlds
+    from drone_nav.expert import ExpertPilot
+
+    src = MixedWorlds(WorldConfig(), ("random",), 8, 40, levels=4)
+    n = 6
+    core = NavCore(src, n, env_cfg=EnvConfig(obs_mode="ranger"), seed=2)
+    obs = core.reset()
+    assert np.all(core.level == 0) and np.all(core.n_cylinders <= 15)
+    expert = ExpertPilot()
+    expert.reset(core, np.arange(n))
+
+    def fly_episodes(pilot: object, episodes: int) -> list[int]:
+        nonlocal obs
+        done = np.zeros(n, dtype=np.int64)
+        codes = []
+        while done.min() < episodes:
+            obs, _, _, code = core.step(pilot(core, obs))  # type: ignore[operator]
+            ended = np.flatnonzero(code != task.RUNNING)
+            if ended.size:
+                codes.extend(code[ended].tolist())
+                done[ended] += 1
+                obs = core.reset(ended)
+                expert.reset(core, ended)
+                for i in ended:  # the new world comes from the environment's band
+                    lo, hi = src.count_range(int(core.level[i]))
+                    assert lo <= core.worlds[i].n_cylinders <= hi
+        return codes
+
+    codes = fly_episodes(expert, 3)
+    assert np.mean(np.array(codes) == task.ARRIVED) > 0.8
+    assert core.level.min() >= 1 and core.level.max() >= 2  # three arrivals: up to band 2 or 3 (or sent back)
+    away = lambda core, obs: np.full((n, 2), -1.0)  # noqa: E731 -- full speed out of the arena
+    codes = fly_episodes(away, 4)
+    assert set(codes) <= {task.COLLISION, task.OUT_OF_BOUNDS} and np.all(core.level == 0)
 
 
 def test_proximity_term_rises_towards_contact() -> None:

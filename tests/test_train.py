@@ -149,3 +149,19 @@ def test_every_shipped_preset_resolves(preset: str) -> None:
     cfg = resolve_config(TrainArgs(preset_file=PRESET_DIR / preset))
     PPOConfig.from_dict(cfg["ppo"])
     assert cfg["world_source"]["kind"] in ("default", "mixed")
+
+
+def test_curriculum_preset_trains_and_bad_levels_are_refused(tmp_path: Path) -> None:
+    world = '[world]\nstyles = ["random"]\ncount_min = 8\ncount_max = 16\nlevels = 3\n'
+    good = tmp_path / "curriculum.toml"
+    good.write_text(tiny_preset() + world)
+    main(["--preset-file", str(good), "--run-dir", str(tmp_path / "ok"), "--no-progress"])
+    with open(tmp_path / "ok" / "metrics.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    counts = [float(r["world_cylinders"]) for r in rows if r["world_cylinders"] not in ("", "nan")]
+    assert counts and all(8 <= c <= 16 for c in counts)
+    bad = tmp_path / "bad.toml"
+    bad.write_text(tiny_preset() + world.replace("levels = 3", "levels = 12"))
+    with pytest.raises(ConfigError, match="levels"):
+        main(["--preset-file", str(bad), "--run-dir", str(tmp_path / "no"), "--no-progress"])
+    assert not (tmp_path / "no").exists()

@@ -44,6 +44,11 @@ class WorldSource(Protocol):
         ...
 
 
+def _curriculum_levels(source: object) -> int:
+    """Difficulty levels of a source with a curriculum (``levels`` > 0 and ``sample(rng, level)``), else 0."""
+    return int(getattr(source, "levels", 0) or 0)
+
+
 @dataclass(frozen=True)
 class FixedWorld:
     """The same world for every episode."""
@@ -93,8 +98,13 @@ class MixedWorlds:
     """A new world every episode: a style drawn uniformly from ``styles``, a cylinder count uniformly
     from [``count_min``, ``count_max``], everything else from ``base``.
 
-    The spread of counts is the curriculum: easy (sparse) and hard (dense) worlds are mixed in every
-    batch, so no schedule has to be tuned to the run length.
+    With ``levels`` = 0 the spread of counts is the only curriculum: easy (sparse) and hard (dense) worlds
+    are mixed in every batch. With ``levels`` = L > 0 the count range is cut into L equal bands and each
+    environment climbs them by its own results (the terrain curriculum of Rudin et al. 2021,
+    legged_gym): it starts in band 0 (the sparsest), moves one band up after arriving, one down after a
+    collision or leaving the arena, stays after a timeout, and after arriving in the top band is sent to a
+    random band (so sparse worlds are not forgotten). The schedule follows the learner's success, so
+    nothing has to be tuned to the run length; :class:`NavCore` keeps the levels.
     """
 
     base: WorldConfig
@@ -109,6 +119,8 @@ class MixedWorlds:
     moving_random: bool = False
     """Draw the moving cylinders per episode too: their number uniform in [0, ``base.moving``] and one
     speed uniform in [0, ``base.moving_speed``] m/s (``base.moving`` is then the slot count)."""
+    levels: int = 0
+    """Curriculum bands over [``count_min``, ``count_max``] (0: none, every count equally likely)."""
     dynamic: bool = True
 
     def __post_init__(self) -> None:
@@ -116,6 +128,20 @@ class MixedWorlds:
             raise ValueError(f"MixedWorlds: need 0 <= count_min <= count_max, got {self.count_min}, {self.count_max}")
         if not self.styles:
             raise ValueError("MixedWorlds: styles is empty")
+        if not 0 <= self.levels <= self.count_max - self.count_min + 1:
+            raise ValueError(f"MixedWorlds: levels must be in [0, count_max - count_min + 1] = "
+                             f"[0, {self.count_max - self.count_min + 1}], got {self.levels}")
+
+    def count_range(self, level: int | None) -> tuple[int, int]:
+        """Cylinder counts (low, high), inclusive, of curriculum band ``level`` (None: the whole range)."""
+        if not self.levels or level is None:
+            return self.count_min, self.count_max
+        if not 0 <= level < self.levels:
+            raise ValueError(f"MixedWorlds: level {level} outside [0, {self.levels - 1}]")
+        span = self.count_max - self.count_min + 1  # counts in the range, split into equal bands
+        lo = self.count_min + (span * level) // self.levels
+        hi = self.count_min + (span * (level + 1)) // self.levels - 1
+        return lo, hi
 
     @property
     def max_cylinders(self) -> int:
@@ -127,19 +153,21 @@ class MixedWorlds:
         """The base config's number of moving cylinders."""
         return self.base.moving
 
-    def sample(self, rng: np.random.Generator) -> World:
-        """A new world of a random style and density (redrawn when a draw cannot be generated)."""
+    def sample(self, rng: np.random.Generator, level: int | None = None) -> World:
+        """A new world of a random style and density (of curriculum band ``level``, if given; redrawn when a
+        draw cannot be generated)."""
+        lo, hi = self.count_range(level)
         err: WorldError | None = None
         for _ in range(20):
             try:
-                return self._draw(rng)
+                return self._draw(rng, lo, hi)
             except WorldError as e:  # e.g. two clusters that do not fit beside a random start/goal
                 err = e
         raise WorldError(f"MixedWorlds: 20 draws failed; last: {err}")
 
-    def _draw(self, rng: np.random.Generator) -> World:
+    def _draw(self, rng: np.random.Generator, lo: int, hi: int) -> World:
         style = self.styles[int(rng.integers(len(self.styles)))]
-        count = int(rng.integers(self.count_min, self.count_max + 1))
+        count = int(rng.integers(lo, hi + 1))
         cfg = dataclasses.replace(self.base, style=style, count=count)
         if self.moving_random and self.base.moving:
             cfg = dataclasses.replace(cfg, moving=int(rng.integers(0, self.base.moving + 1)),
@@ -231,6 +259,10 @@ class NavCore:
         self.goal_radius = np.full(nsim, first.goal_radius)
         self.bounds = np.tile(first.bounds, (nsim, 1))
         self.steps = np.zeros(nsim, dtype=np.int64)
+        # Curriculum (a source with levels): each environment's band, and how its last episode ended.
+        self.levels = _curriculum_levels(self.source)
+        self.level = np.zeros(nsim, dtype=np.int64)
+        self._ended = np.full(nsim, task.RUNNING, dtype=np.int64)
         self.dist_prev = np.zeros(nsim)
         self.u_prev = np.zeros(nsim)
         self.episode_return = np.zeros(nsim)
@@ -261,6 +293,10 @@ class NavCore:
         pos, size = cylinder_geometry(world, self.wm.n_slots)
         parked = pos[:, 2] < 0
         return np.column_stack([pos[:, :2], np.where(parked, -1.0, size[:, 0]), np.where(parked, -1.0, 2 * pos[:, 2])])
+
+    def movers_now(self) -> np.ndarray:
+        """The moving cylinders now, (N, slots, 5): x, y (m), vx, vy (m/s), radius (m; 0 = unused slot)."""
+        return np.concatenate([self._movers, self._mover_r[..., None]], axis=-1)
 
     def _circles(self, grow: float = 0.0) -> np.ndarray:
         """Every cylinder now, static then moving, (N, slots, 4): x, y, radius + ``grow`` (-1: unused slot),
@@ -334,10 +370,13 @@ class NavCore:
             return self._policy_obs()
         cfg = self.env_cfg
         starts = np.empty((idx.size, 3))
+        if self.levels:
+            self._climb(idx)
         for j, i in enumerate(idx):
             rng = self.rngs[i]
             if self.source.dynamic:
-                self._set_world(int(i), self.source.sample(rng))
+                world = self.source.sample(rng, int(self.level[i])) if self.levels else self.source.sample(rng)
+                self._set_world(int(i), world)
             w = self.worlds[i]
             noise = rng.uniform(-cfg.start_noise, cfg.start_noise, 2) if cfg.start_noise > 0 else np.zeros(2)
             starts[j] = w.start + np.array([noise[0], noise[1], 0.0])
@@ -357,6 +396,26 @@ class NavCore:
         fresh = np.zeros(self.nsim, dtype=bool)
         fresh[idx] = True
         return self._policy_obs(fresh)
+
+    def _climb(self, idx: np.ndarray) -> None:
+        """Move environments ``idx`` between curriculum bands by how their last episode ended (see
+        :class:`MixedWorlds`); an environment reset without having ended an episode stays."""
+        code = self._ended[idx]
+        top = self.levels - 1
+        lvl = self.level[idx]
+        up = code == task.ARRIVED
+        down = (code == task.COLLISION) | (code == task.OUT_OF_BOUNDS)
+        graduated = up & (lvl >= top)
+        lvl = np.clip(lvl + up - down, 0, top)
+        for j in np.flatnonzero(graduated):  # drawn from the environment's own stream: reproducible
+            lvl[j] = int(self.rngs[idx[j]].integers(self.levels))
+        self.level[idx] = lvl
+        self._ended[idx] = task.RUNNING
+
+    @property
+    def n_cylinders(self) -> np.ndarray:
+        """(N,) cylinders of each environment's current world."""
+        return np.array([w.n_cylinders for w in self.worlds], dtype=np.int64)
 
     def _policy_obs(self, fresh: np.ndarray | None = None) -> np.ndarray:
         obs = self.observe()
@@ -408,6 +467,8 @@ class NavCore:
         pos = self.sim.pos
         code = task.outcome(self.env_cfg, pos, self.goal, self.goal_radius, self.bounds, self.sim.contact, self.steps,
                             self.sim.vel)
+        ended = code != task.RUNNING
+        self._ended[ended] = code[ended]
         dist = np.linalg.norm(self.goal[:, :2] - pos[:, :2], axis=1)
         u = np.linalg.norm(cmd, axis=1)
         clear = self.clearance() if self.env_cfg.reward.proximity > 0 else None

@@ -2,7 +2,8 @@
 
 Per-environment partial resets (``"_reset"`` masks) and per-environment worlds (a generating
 :class:`~drone_nav.envs.core.WorldSource`). Besides ``observation`` each step reports ``outcome``
-(code into :data:`drone_nav.task.OUTCOMES`) and the weighted reward terms under ``("reward_terms", name)``.
+(code into :data:`drone_nav.task.OUTCOMES`), ``world_cylinders`` (the episode's world) and the weighted reward
+terms under ``("reward_terms", name)``.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ class DroneNavBatchEnv(EnvBase):
         self.observation_spec = Composite(
             observation=Unbounded(shape=(n, d), dtype=torch.float32),
             outcome=Unbounded(shape=(n, 1), dtype=torch.int64),
+            world_cylinders=Unbounded(shape=(n, 1), dtype=torch.int64),
             reward_terms=Composite({k: Unbounded(shape=(n, 1)) for k in task.REWARD_TERMS}, shape=(n,)),
             shape=(n,),
         )
@@ -54,6 +56,7 @@ class DroneNavBatchEnv(EnvBase):
         return TensorDict({
             "observation": torch.as_tensor(obs),
             "outcome": torch.as_tensor(code, dtype=torch.int64).view(n, 1),
+            "world_cylinders": torch.as_tensor(self.core.n_cylinders).view(n, 1),
             "reward_terms": TensorDict(rt, batch_size=[n]),
         }, batch_size=[n], device=self.device)
 

@@ -81,6 +81,7 @@ def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, i
         beta = icfg.beta0 * icfg.beta_decay**k
         pilot = PolicyPilot(actor, loc, scale, env_cfg, ppo_cfg)
         outcomes: list[int] = []
+        cylinders: list[int] = []  # of the ended episodes' worlds
         rows_obs, rows_act = [], []
         for _ in range(icfg.steps_per_iteration):
             label = expert(core, obs)
@@ -95,6 +96,7 @@ def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, i
             ended = np.flatnonzero(code != task.RUNNING)
             if ended.size:
                 outcomes.extend(code[ended].tolist())
+                cylinders.extend(core.n_cylinders[ended].tolist())
                 obs = core.reset(ended)
                 expert.reset(core, ended)
         new_obs = torch.as_tensor(np.concatenate(rows_obs), dtype=torch.float32)
@@ -128,6 +130,7 @@ def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, i
             "loss": float(np.mean(losses[-max(1, len(losses) // 4):])),  # the round's last quarter
             "flown_success": float(np.mean(out == task.ARRIVED)) if out.size else math.nan,
             "flown_collision": float(np.mean(out == task.COLLISION)) if out.size else math.nan,
+            "flown_cylinders": float(np.mean(cylinders)) if cylinders else math.nan,
             "collect_s": round(t_collect, 3), "fit_s": round(t_fit, 3)}
         last = k == icfg.iterations - 1
         if eval_core is not None and (last or (icfg.eval_every and (k + 1) % icfg.eval_every == 0)):
