@@ -5,8 +5,10 @@ It is the teacher of :mod:`drone_nav.rl.imitation` (DAgger), and an upper refere
 which tracks one path planned from the start, it gives a sensible command from *any* state: that is
 what DAgger needs, since the student wanders off the expert's path.
 
-See :class:`~drone_nav.config.expert.ExpertConfig` for the rule. Moving cylinders are not in its map.
-All environments are handled at once: the fields are stacked (N, 2, ny, nx), padded with ``inf``.
+See :class:`~drone_nav.config.expert.ExpertConfig` for the rule. Moving cylinders are not in its map:
+it reads their positions and velocities each step and refuses traced steps that cross the strip a mover
+sweeps around the time the drone gets there. All environments are handled at once: the fields are stacked
+(N, 2, ny, nx), padded with ``inf``.
 """
 
 from __future__ import annotations
@@ -82,23 +84,54 @@ class ExpertPilot:
         return out
 
     # ------------------------------------------------------------------------------------------ commands
-    def _descend(self, pts: np.ndarray) -> np.ndarray:
+    def _swept(self, env: np.ndarray, pts: np.ndarray, movers: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """(M, P) m: how deep points ``pts`` (M, P, 2) of environments ``env`` (M,) lie inside the strips the
+        movers (``movers`` (N, S, 5): x, y, vx, vy, radius) sweep from ``t`` - ``mover_window`` to ``t`` +
+        ``mover_window`` s from now (``t`` (M,): when the drone gets there), grown by the footprint and
+        ``mover_margin`` (the deepest over the movers; <= 0: outside them all)."""
+        c = self.cfg
+        mv = movers[env]  # (M, S, 5)
+        v = mv[:, None, :, 2:4]
+        t0 = np.maximum(t - c.mover_window, 0.0)[:, None, None, None]
+        a = mv[:, None, :, :2] + t0 * v  # (M, 1, S, 2): where the strip starts
+        ab = (t[:, None, None, None] + c.mover_window - t0) * v  # and its sweep
+        ap = pts[:, :, None, :] - a  # (M, P, S, 2)
+        u = np.clip(np.sum(ap * ab, axis=-1) / np.maximum(np.sum(ab * ab, axis=-1), 1e-12), 0.0, 1.0)
+        dist = np.linalg.norm(ap - u[..., None] * ab, axis=-1)  # (M, P, S)
+        reach = mv[:, None, :, 4] + c.drone_radius + c.mover_margin
+        depth = np.where(mv[:, None, :, 4] > 0, reach - dist, -np.inf)
+        return depth.max(axis=-1) if depth.shape[-1] else np.full(depth.shape[:2], -np.inf)
+
+    def _descend(self, pts: np.ndarray, movers: np.ndarray | None = None, t: np.ndarray | None = None) -> np.ndarray:
         """Best heading (N, 2) from one point per environment (N, 2): to the candidate ``step`` m away nearest the goal
-        by the field and reached along a free segment (margin field first, then the tight one; inside
-        both, towards the nearest free cell; zero where nothing is free)."""
+        by the field and reached along a free segment (margin field first, then the tight one, both clear of
+        the movers' strips around the time ``t`` (N,) s the drone gets there, if ``movers`` (N, S, 5) are
+        given; then, inside a strip, the free segment that
+        leaves it fastest; then the tight field alone; inside all, towards the nearest free cell; zero where
+        nothing is free)."""
         c = self.cfg
         m = len(pts)
         env = np.arange(m)
         heading = np.zeros((m, 2))
         todo = np.ones(m, dtype=bool)
         seg = pts[:, None, None, :] + (c.step * self._frac[None, None, :, None]) * self._dirs[None, :, None, :]
-        for which in (0, 1):
+        passes = (((0, "dodge"), (1, "dodge"), (1, "escape"), (1, "")) if movers is not None
+                  else ((0, ""), (1, "")))
+        for which, how in passes:
             if not todo.any():
                 break
             e = env[todo]
-            vals = self._lookup(which, e, seg[e].reshape(len(e), -1, 2))
+            flat = seg[e].reshape(len(e), -1, 2)
+            vals = self._lookup(which, e, flat)
+            if how:
+                depth = self._swept(e, flat, movers, t[e])  # type: ignore[arg-type,index]
+                if how == "dodge":
+                    vals[depth > 0.0] = np.inf
             vals = vals.reshape(len(e), c.n_dirs, len(self._frac))
             score = np.where(np.isfinite(vals).all(axis=2), vals[..., -1], np.inf)
+            if how == "escape":  # shallowest at the segment's end, among segments free of static obstacles
+                end = depth.reshape(len(e), c.n_dirs, len(self._frac))[..., -1]
+                score = np.where(np.isfinite(score) & np.isfinite(end), end, np.inf)
             ok = np.isfinite(score).any(axis=1)
             heading[e[ok]] = self._dirs[np.argmin(score[ok], axis=1)]
             todo[e[ok]] = False
@@ -109,9 +142,34 @@ class ExpertPilot:
             heading[e[found]] = self._dirs[np.argmin(vals[found], axis=1)]
         return heading
 
+    def _trace(self, q: np.ndarray, movers: np.ndarray | None = None,
+               pace: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The descent path from points ``q`` (N, 2): its points (N, J + 1, 2) and step headings (N, J, 2);
+        with ``movers``, step j is timed at (``predict`` + j ``step`` / ``pace``) s from now."""
+        c = self.cfg
+        n = len(q)
+        pts = np.empty((n, c.trace_steps + 1, 2))
+        dirs = np.empty((n, c.trace_steps, 2))
+        pts[:, 0] = q
+        for j in range(c.trace_steps):
+            t = None if movers is None else c.predict + c.step * j / pace  # type: ignore[operator]
+            dirs[:, j] = self._descend(pts[:, j], movers, t)
+            pts[:, j + 1] = pts[:, j] + c.step * dirs[:, j]
+        return pts, dirs
+
+    def _turn_speed(self, vel_xy: np.ndarray, speed_now: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+        """(N,) m/s: the speed at which every turn of the traced headings ``dirs`` can be made (``a_lat``)."""
+        c = self.cfg
+        h = np.where(speed_now[:, None] > 0.5, vel_xy / np.maximum(speed_now, 1e-9)[:, None], dirs[:, 0])
+        theta = np.arccos(np.clip(np.einsum("nk,njk->nj", h, dirs), -1.0, 1.0))  # (N, J) turn still to make
+        s_ahead = c.predict * speed_now[:, None] + c.step * np.arange(c.trace_steps)[None, :] + c.step
+        v_turn = np.sqrt(c.a_lat * s_ahead / np.maximum(theta, 1e-3)).min(axis=1)
+        return np.clip(v_turn, c.min_speed, c.speed)
+
     def velocity(self, pos_xy: np.ndarray, vel_xy: np.ndarray, goal_xy: np.ndarray,
-                 arrive_speed: float | None = None) -> np.ndarray:
-        """Commanded horizontal velocity (N, 2) m/s from positions (N, 2) m and velocities (N, 2) m/s.
+                 arrive_speed: float | None = None, movers: np.ndarray | None = None) -> np.ndarray:
+        """Commanded horizontal velocity (N, 2) m/s from positions (N, 2) m and velocities (N, 2) m/s (and the
+        moving cylinders (N, S, 5): x, y, vx, vy, radius; see :meth:`NavCore.movers_now`).
 
         Traces the descent path ``trace_steps`` x ``step`` m ahead from the predicted position, aims at the
         point ``carrot_time`` x speed along it, and caps the speed so that every turn of the traced path can
@@ -121,18 +179,12 @@ class ExpertPilot:
         c = self.cfg
         n = len(pos_xy)
         q = pos_xy + c.predict * vel_xy
-        pts = np.empty((n, c.trace_steps + 1, 2))
-        dirs = np.empty((n, c.trace_steps, 2))
-        pts[:, 0] = q
-        for j in range(c.trace_steps):
-            dirs[:, j] = self._descend(pts[:, j])
-            pts[:, j + 1] = pts[:, j] + c.step * dirs[:, j]
         speed_now = np.linalg.norm(vel_xy, axis=1)
-        h = np.where(speed_now[:, None] > 0.5, vel_xy / np.maximum(speed_now, 1e-9)[:, None], dirs[:, 0])
-        theta = np.arccos(np.clip(np.einsum("nk,njk->nj", h, dirs), -1.0, 1.0))  # (N, J) turn still to make
-        s_ahead = c.predict * speed_now[:, None] + c.step * np.arange(c.trace_steps)[None, :] + c.step
-        v_turn = np.sqrt(c.a_lat * s_ahead / np.maximum(theta, 1e-3)).min(axis=1)
-        speed = np.clip(v_turn, c.min_speed, c.speed)
+        pts, dirs = self._trace(q)
+        speed = self._turn_speed(vel_xy, speed_now, dirs)
+        if movers is not None:  # trace again, timing each step at the speed the static path allows
+            pts, dirs = self._trace(q, movers, np.maximum(speed, speed_now))
+            speed = self._turn_speed(vel_xy, speed_now, dirs)
         if arrive_speed is not None:  # stop at the goal: brake to the arrival speed over the distance left
             dist = np.linalg.norm(goal_xy - pos_xy, axis=1)
             speed = np.minimum(speed, np.sqrt(arrive_speed**2 + c.brake * dist) * 0.8)
@@ -150,5 +202,8 @@ class ExpertPilot:
             raise RuntimeError("ExpertPilot: call reset(core, ids) before asking for actions")
         env_cfg = core.env_cfg  # type: ignore[attr-defined]
         pos = core.sim.pos[:, :2]  # type: ignore[attr-defined]
-        v = self.velocity(pos, core.sim.vel[:, :2], core.goal[:, :2], env_cfg.arrive_speed)  # type: ignore[attr-defined]
+        movers = core.movers_now()  # type: ignore[attr-defined]
+        aware = self.cfg.mover_window > 0 and movers.shape[1] > 0 and bool(np.any(movers[..., 4] > 0))
+        v = self.velocity(pos, core.sim.vel[:, :2], core.goal[:, :2], env_cfg.arrive_speed,  # type: ignore[attr-defined]
+                          movers if aware else None)
         return np.clip(v / env_cfg.max_command_speed, -1.0, 1.0)

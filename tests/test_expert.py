@@ -74,6 +74,21 @@ def test_expert_stops_at_the_goal_when_arrival_needs_low_speed() -> None:
     assert np.all(f.outcome == task.ARRIVED)
 
 
+def test_expert_dodges_a_mover_coming_head_on() -> None:
+    """A post moving down the start-goal diagonal at 2 m/s: blind to movers, the expert flies into it;
+    seeing them, it steps aside and arrives."""
+    open_world = _open_world()
+    mover = np.array([[7.0, 7.0, 0.4, 3.0, -np.sqrt(2.0), -np.sqrt(2.0)]])
+    world = open_world.replace(movers=mover)
+    env_cfg = EnvConfig(start_noise=0.0)
+    blind = fly(NavCore(world, 1, env_cfg=env_cfg, seed=0), ExpertPilot(ExpertConfig(mover_window=0.0)))
+    assert blind.outcome.tolist() == [task.COLLISION]
+    aware = fly(NavCore(world, 1, env_cfg=env_cfg, seed=0), ExpertPilot())
+    assert aware.outcome.tolist() == [task.ARRIVED]
+    gap = np.linalg.norm(aware.pos[0, :, :2] - aware.mocap[0, :, 0, :2], axis=1) - 0.4 - 0.3555
+    assert gap.min() > 0.0
+
+
 def test_expert_fields_follow_each_environments_own_world() -> None:
     """Different worlds (and arena sizes) per environment: each drone's field is its own world's."""
     small = _open_world((-2.0, -2.0, 12.0, 12.0))

@@ -22,8 +22,10 @@ class ExpertConfig:
     """Cruise speed cap, m/s (the task's Max_speed, EnvConfig.speed_limit)."""
     min_speed: float = 1.0
     """Speed floor, m/s (so it never stalls)."""
-    a_lat: float = 4.0
-    """Lateral acceleration the turn speed law allows, m/s^2 (lower: slower, safer turns)."""
+    a_lat: float = 6.0
+    """Lateral acceleration the turn speed law allows, m/s^2 (lower: slower, safer turns; the velocity
+    loop's own limit is max_acc_xy = 6.5 m/s^2). Held-out suite, 5 episodes per world: 4 -> 100 %,
+    2.56 x the min-time bound; 6 (with trace_steps 12) -> 100 %, 2.31 x; 8 -> 91 %, 2.01 x."""
     brake: float = 4.0
     """Deceleration assumed when stopping at the goal (only with EnvConfig.arrive_speed), m/s^2."""
     drone_radius: float = 0.36
@@ -34,7 +36,7 @@ class ExpertConfig:
     """Field grid cell, m."""
     step: float = 0.4
     """Length of one traced step (and the candidates' distance), m."""
-    trace_steps: int = 8
+    trace_steps: int = 12
     """Steps of the traced path ahead."""
     carrot_time: float = 0.3
     """The aim point is this many seconds of flight ahead along the traced path, s."""
@@ -44,11 +46,17 @@ class ExpertConfig:
     """Lead time, s: the path is traced from where the drone will be (pos + predict * vel), since the
     velocity loop takes about 1 / kp_vel_xy = 0.31 s to follow a new command. Without it the expert
     dithers on ridges of the field (equal ways round an obstacle) and can fly into the obstacle."""
+    mover_window: float = 0.5
+    """Moving cylinders (the expert sees their positions and velocities): a traced step the drone reaches
+    in t s (at its present speed) may not cross the strip a mover sweeps from t - ``mover_window`` to
+    t + ``mover_window`` s, s (0: ignore movers, as the static map does)."""
+    mover_margin: float = 0.3
+    """Clearance kept from that strip beyond the footprint, m."""
 
     def __post_init__(self) -> None:
         base.positive(self, "speed", "min_speed", "a_lat", "brake", "drone_radius", "resolution", "step",
                       "carrot_time")
-        base.non_negative(self, "margin", "predict")
+        base.non_negative(self, "margin", "predict", "mover_window", "mover_margin")
         base.positive_int(self, "n_dirs", "trace_steps")
         if self.min_speed > self.speed:
             raise base.ConfigError(self, "min_speed", f"{self.min_speed} m/s is above speed {self.speed} m/s")
