@@ -27,9 +27,10 @@ from typing import Any
 SCHEMA = "drone_nav.eval/1"
 
 
-def pilot_flags(checkpoints: Sequence[str], baseline: bool) -> list[tuple[str, list[str]]]:
-    """(label, eval flags) per pilot from ``LABEL=PATH`` checkpoint items (and the baseline): the pilots
-    of the sweep scripts in ``eval/``. Raises ValueError on an item without ``=PATH``."""
+def pilot_flags(checkpoints: Sequence[str], baseline: bool, expert: bool = False) -> list[tuple[str, list[str]]]:
+    """(label, eval flags) per pilot from ``LABEL=PATH`` checkpoint items (and the PID baseline, and the
+    privileged expert): the pilots of the sweep scripts in ``eval/``. Raises ValueError on an item without
+    ``=PATH``."""
     out: list[tuple[str, list[str]]] = []
     for item in checkpoints:
         label, _, path = item.partition("=")
@@ -38,8 +39,10 @@ def pilot_flags(checkpoints: Sequence[str], baseline: bool) -> list[tuple[str, l
         out.append((label, ["--checkpoint", path]))
     if baseline:
         out.append(("baseline", ["--baseline", "pid"]))
+    if expert:
+        out.append(("expert", ["--baseline", "expert"]))
     if not out:
-        raise ValueError("give --checkpoint LABEL=PATH and/or --baseline")
+        raise ValueError("give --checkpoint LABEL=PATH, --baseline and/or --expert")
     return out
 
 

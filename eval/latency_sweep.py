@@ -25,6 +25,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--checkpoint", action="append", default=[], metavar="LABEL=PATH")
     ap.add_argument("--baseline", action="store_true", help="also fly the planner + PID baseline")
+    ap.add_argument("--expert", action="store_true", help="also fly the privileged expert")
     ap.add_argument("--latencies", type=float, nargs="+", default=[0.0, 0.02, 0.04, 0.06, 0.08, 0.1])
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--hold", type=float, default=2.0)
@@ -38,7 +39,7 @@ def main() -> None:
         plot(json.loads(args.from_json.read_text()), args.plot)
         return
     try:
-        pilots = pilot_flags(args.checkpoint, args.baseline)
+        pilots = pilot_flags(args.checkpoint, args.baseline, args.expert)
     except ValueError as err:
         ap.error(str(err))
     res: dict[str, Any] = {"latencies_s": args.latencies, "hold_s": args.hold, "episodes": args.episodes, "pilots": {}}

@@ -22,7 +22,8 @@ from drone_nav.eval import pilot_flags
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--checkpoint", action="append", default=[], metavar="LABEL=PATH")
-    ap.add_argument("--baseline", action="store_true")
+    ap.add_argument("--baseline", action="store_true", help="also fly the planner + PID baseline")
+    ap.add_argument("--expert", action="store_true", help="also fly the privileged expert (sees the movers)")
     ap.add_argument("--suite", default="eval/suites/heldout")
     ap.add_argument("--moving", type=int, default=4)
     ap.add_argument("--speeds", type=float, nargs="+", default=[0.0, 0.5, 1.0, 1.5, 2.0])
@@ -31,7 +32,7 @@ def main() -> None:
     ap.add_argument("--plot", type=Path)
     args = ap.parse_args()
     try:
-        pilots = pilot_flags(args.checkpoint, args.baseline)
+        pilots = pilot_flags(args.checkpoint, args.baseline, args.expert)
     except ValueError as err:
         ap.error(str(err))
     res: dict[str, Any] = {"suite": args.suite, "moving": args.moving, "episodes_per_world": args.episodes,
