@@ -142,34 +142,38 @@ class ExpertPilot:
             heading[e[found]] = self._dirs[np.argmin(vals[found], axis=1)]
         return heading
 
-    def _trace(self, q: np.ndarray, movers: np.ndarray | None = None,
-               pace: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def _trace(self, q: np.ndarray, movers: np.ndarray | None = None, pace: np.ndarray | None = None,
+               ahead: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The descent path from points ``q`` (N, 2): its points (N, J + 1, 2) and step headings (N, J, 2);
-        with ``movers``, step j is timed at (``predict`` + j ``step`` / ``pace``) s from now."""
+        with ``movers``, step j is timed at (``ahead`` + j ``step`` / ``pace``) s from now."""
         c = self.cfg
         n = len(q)
         pts = np.empty((n, c.trace_steps + 1, 2))
         dirs = np.empty((n, c.trace_steps, 2))
         pts[:, 0] = q
         for j in range(c.trace_steps):
-            t = None if movers is None else c.predict + c.step * j / pace  # type: ignore[operator]
+            t = None if movers is None else ahead + c.step * j / pace  # type: ignore[operator]
             dirs[:, j] = self._descend(pts[:, j], movers, t)
             pts[:, j + 1] = pts[:, j] + c.step * dirs[:, j]
         return pts, dirs
 
-    def _turn_speed(self, vel_xy: np.ndarray, speed_now: np.ndarray, dirs: np.ndarray) -> np.ndarray:
-        """(N,) m/s: the speed at which every turn of the traced headings ``dirs`` can be made (``a_lat``)."""
+    def _turn_speed(self, vel_xy: np.ndarray, speed_now: np.ndarray, dirs: np.ndarray,
+                    ahead: np.ndarray) -> np.ndarray:
+        """(N,) m/s: the speed at which every turn of the traced headings ``dirs`` (traced from ``ahead`` (N,)
+        s of flight ahead) can be made at ``a_lat``."""
         c = self.cfg
         h = np.where(speed_now[:, None] > 0.5, vel_xy / np.maximum(speed_now, 1e-9)[:, None], dirs[:, 0])
         theta = np.arccos(np.clip(np.einsum("nk,njk->nj", h, dirs), -1.0, 1.0))  # (N, J) turn still to make
-        s_ahead = c.predict * speed_now[:, None] + c.step * np.arange(c.trace_steps)[None, :] + c.step
+        s_ahead = (ahead * speed_now)[:, None] + c.step * np.arange(c.trace_steps)[None, :] + c.step
         v_turn = np.sqrt(c.a_lat * s_ahead / np.maximum(theta, 1e-3)).min(axis=1)
         return np.clip(v_turn, c.min_speed, c.speed)
 
     def velocity(self, pos_xy: np.ndarray, vel_xy: np.ndarray, goal_xy: np.ndarray,
-                 arrive_speed: float | None = None, movers: np.ndarray | None = None) -> np.ndarray:
+                 arrive_speed: float | None = None, movers: np.ndarray | None = None,
+                 lead: np.ndarray | None = None) -> np.ndarray:
         """Commanded horizontal velocity (N, 2) m/s from positions (N, 2) m and velocities (N, 2) m/s (and the
-        moving cylinders (N, S, 5): x, y, vx, vy, radius; see :meth:`NavCore.movers_now`).
+        moving cylinders (N, S, 5): x, y, vx, vy, radius; see :meth:`NavCore.movers_now`; and the command
+        delays (N,) s to lead by, beyond ``predict``).
 
         Traces the descent path ``trace_steps`` x ``step`` m ahead from the predicted position, aims at the
         point ``carrot_time`` x speed along it, and caps the speed so that every turn of the traced path can
@@ -178,13 +182,14 @@ class ExpertPilot:
         """
         c = self.cfg
         n = len(pos_xy)
-        q = pos_xy + c.predict * vel_xy
+        ahead = np.full(n, c.predict) if lead is None else c.predict + lead  # (N,) s
+        q = pos_xy + ahead[:, None] * vel_xy
         speed_now = np.linalg.norm(vel_xy, axis=1)
         pts, dirs = self._trace(q)
-        speed = self._turn_speed(vel_xy, speed_now, dirs)
+        speed = self._turn_speed(vel_xy, speed_now, dirs, ahead)
         if movers is not None:  # trace again, timing each step at the speed the static path allows
-            pts, dirs = self._trace(q, movers, np.maximum(speed, speed_now))
-            speed = self._turn_speed(vel_xy, speed_now, dirs)
+            pts, dirs = self._trace(q, movers, np.maximum(speed, speed_now), ahead)
+            speed = self._turn_speed(vel_xy, speed_now, dirs, ahead)
         if arrive_speed is not None:  # stop at the goal: brake to the arrival speed over the distance left
             dist = np.linalg.norm(goal_xy - pos_xy, axis=1)
             speed = np.minimum(speed, np.sqrt(arrive_speed**2 + c.brake * dist) * 0.8)
@@ -204,6 +209,10 @@ class ExpertPilot:
         pos = core.sim.pos[:, :2]  # type: ignore[attr-defined]
         movers = core.movers_now()  # type: ignore[attr-defined]
         aware = self.cfg.mover_window > 0 and movers.shape[1] > 0 and bool(np.any(movers[..., 4] > 0))
+        perturb = core.perturb  # type: ignore[attr-defined]
+        lead = None
+        if self.cfg.lead_latency and perturb is not None and np.any(perturb.k_act > 0):
+            lead = perturb.k_act * perturb.dt  # (N,) s: each environment's command delay
         v = self.velocity(pos, core.sim.vel[:, :2], core.goal[:, :2], env_cfg.arrive_speed,  # type: ignore[attr-defined]
-                          movers if aware else None)
+                          movers if aware else None, lead)
         return np.clip(v / env_cfg.max_command_speed, -1.0, 1.0)

@@ -89,6 +89,31 @@ def test_expert_dodges_a_mover_coming_head_on() -> None:
     assert gap.min() > 0.0
 
 
+def test_expert_leads_by_each_environments_command_delay() -> None:
+    """Under action latency the expert traces from where the drone will be when its command lands."""
+    from drone_nav.config.env import RandomizationConfig
+
+    world = generate(WorldConfig(style="random", count=25), np.random.default_rng(4))
+    env_cfg = EnvConfig(randomization=RandomizationConfig(action_latency=(0.0, 0.06)))
+    core = NavCore(world, 16, env_cfg=env_cfg, seed=3)
+    obs = core.reset()
+    for _ in range(30):  # get moving
+        obs, *_ = core.step(np.full((16, 2), 0.3))
+    delay = core.perturb.k_act * core.perturb.dt
+    assert len(set(delay.tolist())) > 1
+    leading = ExpertPilot()
+    leading.reset(core, np.arange(16))
+    got = leading(core, obs)
+    for d in sorted(set(delay.tolist())):  # the same as a blind expert told to look that much further ahead
+        fixed = ExpertPilot(ExpertConfig(predict=leading.cfg.predict + d, lead_latency=False))
+        fixed.reset(core, np.arange(16))
+        rows = delay == d
+        np.testing.assert_allclose(got[rows], fixed(core, obs)[rows], atol=1e-9)
+    blind = ExpertPilot(ExpertConfig(lead_latency=False))
+    blind.reset(core, np.arange(16))
+    assert not np.allclose(got[delay > 0], blind(core, obs)[delay > 0])
+
+
 def test_expert_fields_follow_each_environments_own_world() -> None:
     """Different worlds (and arena sizes) per environment: each drone's field is its own world's."""
     small = _open_world((-2.0, -2.0, 12.0, 12.0))

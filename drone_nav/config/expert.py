@@ -46,6 +46,10 @@ class ExpertConfig:
     """Lead time, s: the path is traced from where the drone will be (pos + predict * vel), since the
     velocity loop takes about 1 / kp_vel_xy = 0.31 s to follow a new command. Without it the expert
     dithers on ridges of the field (equal ways round an obstacle) and can fly into the obstacle."""
+    lead_latency: bool = True
+    """Under action latency (domain randomisation) lead by each environment's own delay too: trace from
+    pos + (predict + delay) * vel, so the command fits the state it will meet when it lands (and DAgger's
+    labels are those commands). The expert knows the delay as it knows the map."""
     mover_window: float = 0.5
     """Moving cylinders (the expert sees their positions and velocities): a traced step the drone reaches
     in t s (at its present speed) may not cross the strip a mover sweeps from t - ``mover_window`` to
