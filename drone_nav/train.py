@@ -324,9 +324,11 @@ def train(args: TrainArgs) -> dict[str, Any]:
     start_iter, frames, wall, returns, best_success, solved_s = 0, 0, 0.0, [], -1.0, None
     best_time = math.inf  # tie-break of best.pt: at equal success, the faster policy
     # A DAgger student keeps the standardisation it was fit under, and V is fitted before the actor moves.
-    if ckpt is None and args.init_from is not None and _init_from(args.init_from, actor, critic, stats):
-        config["freeze_obs_stats"] = True
-        config["critic_warmup"] = ImitationConfig().critic_warmup
+    if ckpt is None and args.init_from is not None:
+        warm = _init_from(args.init_from, actor, critic, stats)
+        if warm is not None:
+            config["freeze_obs_stats"] = True
+            config["critic_warmup"] = warm
     if ckpt is not None:
         actor.load_state_dict(ckpt["actor"])
         critic.load_state_dict(ckpt["critic"])
@@ -552,8 +554,10 @@ def _run_dagger(run_dir: Path, world: Any, env_cfg: EnvConfig, cfg: PPOConfig, i
     return best[0], best[1], float(log.rounds[-1]["time_s"])
 
 
-def _init_from(path: Path, actor: torch.nn.Module, critic: torch.nn.Module, stats: ppo.RunningStats | None) -> bool:
-    """Load a checkpoint's networks and statistics; True when its observation statistics were frozen."""
+def _init_from(path: Path, actor: torch.nn.Module, critic: torch.nn.Module,
+               stats: ppo.RunningStats | None) -> int | None:
+    """Load a checkpoint's networks and statistics. For a DAgger student (frozen observation statistics)
+    returns the critic warm-up its own run used (PPO iterations fitting only V), else None."""
     src = load_checkpoint(path)
     try:
         actor.load_state_dict(src["actor"])
@@ -563,7 +567,9 @@ def _init_from(path: Path, actor: torch.nn.Module, critic: torch.nn.Module, stat
                           f"(observation size or hidden layers differ): {str(err).splitlines()[0]}") from err
     if stats is not None and src.get("obs_stats"):
         stats.load_state_dict(src["obs_stats"])
-    return bool(src["config"].get("freeze_obs_stats") or "imitation" in src["config"])
+    if not (src["config"].get("freeze_obs_stats") or "imitation" in src["config"]):
+        return None
+    return int(src["config"].get("critic_warmup", ImitationConfig().critic_warmup))
 
 
 def _backend_description(args: TrainArgs) -> dict[str, Any]:

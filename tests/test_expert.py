@@ -251,7 +251,7 @@ def test_dagger_only_run_and_zero_budget_rules(tmp_path: Path) -> None:
     ranger = tiny_preset().replace("[env]\n", "[env]\nobs_mode = \"ranger\"\nn_rays = 8\n").replace(
         "total_frames = 320", "total_frames = 0")
     preset = tmp_path / "only.toml"
-    preset.write_text(ranger + "[imitation]\niterations = 1\nsteps_per_iteration = 20\n")
+    preset.write_text(ranger + "[imitation]\niterations = 1\nsteps_per_iteration = 20\ncritic_warmup = 3\n")
     run = tmp_path / "run"
     summary = main(["--preset-file", str(preset), "--run-dir", str(run), "--no-progress"])
     assert summary["iterations"] == 0 and summary["dagger"]["frames"] == 20 * 4
@@ -268,7 +268,8 @@ def test_dagger_only_run_and_zero_budget_rules(tmp_path: Path) -> None:
     for k, v in src["obs_stats"].items():
         torch.testing.assert_close(tuned["obs_stats"][k], v, rtol=0, atol=0)
     for k, v in src["actor"].items():
-        torch.testing.assert_close(tuned["actor"][k], v, rtol=0, atol=0)  # 2 iterations < 5 of warm-up
+        torch.testing.assert_close(tuned["actor"][k], v, rtol=0, atol=0)  # 2 iterations < 3 of warm-up
+    assert tuned["config"]["critic_warmup"] == 3  # the source run's own warm-up
     no_dagger = tmp_path / "zero.toml"
     no_dagger.write_text(ranger)
     with pytest.raises(ConfigError, match="total_frames"):
