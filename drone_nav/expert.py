@@ -190,9 +190,10 @@ class ExpertPilot:
         if movers is not None:  # trace again, timing each step at the speed the static path allows
             pts, dirs = self._trace(q, movers, np.maximum(speed, speed_now), ahead)
             speed = self._turn_speed(vel_xy, speed_now, dirs, ahead)
-        if arrive_speed is not None:  # stop at the goal: brake to the arrival speed over the distance left
-            dist = np.linalg.norm(goal_xy - pos_xy, axis=1)
-            speed = np.minimum(speed, np.sqrt(arrive_speed**2 + c.brake * dist) * 0.8)
+        if arrive_speed is not None:  # stop at the goal: v^2 = v_a^2 + 2 a d over the distance left once the
+            # command takes hold (the lead's worth of flight at the present speed is gone by then)
+            left = np.maximum(np.linalg.norm(goal_xy - pos_xy, axis=1) - ahead * speed_now, 0.0)
+            speed = np.minimum(speed, np.sqrt(arrive_speed**2 + 2.0 * c.brake * left))
         k = np.clip(np.round(c.carrot_time * np.maximum(speed, speed_now) / c.step).astype(np.int64),
                     1, c.trace_steps)
         d = pts[np.arange(n), k] - pos_xy

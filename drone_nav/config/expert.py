@@ -27,7 +27,8 @@ class ExpertConfig:
     loop's own limit is max_acc_xy = 6.5 m/s^2). Held-out suite, 5 episodes per world: 4 -> 100 %,
     2.56 x the min-time bound; 6 (with trace_steps 12) -> 100 %, 2.31 x; 8 -> 91 %, 2.01 x."""
     brake: float = 4.0
-    """Deceleration assumed when stopping at the goal (only with EnvConfig.arrive_speed), m/s^2."""
+    """Deceleration of the stop at the goal (only with EnvConfig.arrive_speed): the speed cap is
+    sqrt(arrive_speed^2 + 2 brake d), d = distance left after the lead time, m/s^2."""
     drone_radius: float = 0.36
     """Footprint radius used to inflate the obstacles, m (frame + rotors: 0.3555)."""
     margin: float = 0.25
