@@ -81,3 +81,36 @@ def test_movers_added_to_a_loaded_world_and_flown_by_eval(tmp_path: Path) -> Non
     doc = eval_main(["--baseline", "pid", "--layout", str(layout), "--episodes", "2", "--moving", "3",
                      "--moving-speed", "1.2", "--max-steps", "50"])
     assert doc["worlds"][0]["episodes"] == 2
+
+
+def test_range_history_shows_a_mover_coming_and_nothing_when_all_stands_still() -> None:
+    """ray_history = 2, stride 5: the observation adds range(now) - range(5 steps ago) and - range(10 ago)."""
+    from drone_nav.config import ConfigError
+
+    mover = np.array([[4.0, 0.0, 0.4, 3.0, -1.5, 0.0]])  # comes at the drone along -x
+    world = World(name="m", bounds=np.array([-2.0, -2.0, 14.0, 14.0]), start=np.array([0.0, 0.0, 1.0]),
+                  goal=np.array([10.0, 10.0, 1.0]), goal_radius=0.5, movers=mover)
+    cfg = EnvConfig(obs_mode="ranger", n_rays=8, ray_range=6.0, ray_history=2, history_stride=5, start_noise=0.0)
+    assert cfg.obs_dim == 4 + 8 * 3
+    core = NavCore(world, 1, env_cfg=cfg)
+    obs = core.reset()
+    assert obs.shape == (1, 28) and np.all(obs[:, 12:] == 0.0)  # a fresh episode: nothing has changed yet
+    scans = [obs[0, 4:12].copy()]
+    for _ in range(15):
+        obs, *_ = core.step(np.zeros((1, 2)))
+        scans.append(obs[0, 4:12].copy())
+        k = len(scans) - 1
+        want5 = scans[k] - scans[max(k - 5, 0)]
+        want10 = scans[k] - scans[max(k - 10, 0)]
+        np.testing.assert_allclose(obs[0, 12:20], want5, atol=1e-6)
+        np.testing.assert_allclose(obs[0, 20:28], want10, atol=1e-6)
+    # ray 0 (+x) sees it close in: 1.5 m/s x 0.1 s / 6 m per interval
+    assert obs[0, 12] == pytest.approx(-0.025, abs=0.003) and obs[0, 20] == pytest.approx(-0.05, abs=0.005)
+    assert np.all(np.abs(obs[0, 13:20]) < 1e-6)  # the other rays see nothing move
+    still = NavCore(world.replace(movers=np.zeros((0, 6))), 1, env_cfg=cfg)
+    still.reset()
+    for _ in range(12):
+        o, *_ = still.step(np.zeros((1, 2)))
+    assert np.all(np.abs(o[:, 12:]) < 1e-3)  # hovering in a static world (the drone itself drifts < mm)
+    with pytest.raises(ConfigError, match="ray_history"):
+        EnvConfig(ray_history=2)  # the paper observation has no rays

@@ -114,7 +114,8 @@ class EnvConfig:
     max_episode_steps: int = 400
     """Control steps per episode before truncation (Table 2: 400 = 8 s at 50 Hz)."""
     obs_mode: str = "paper"
-    """'paper': (goal - pos)_xy m, vel_xy m/s (4-D); 'ranger': plus n_rays normalised ranges."""
+    """'paper': (goal - pos)_xy m, vel_xy m/s (4-D); 'ranger': plus n_rays normalised ranges (and their
+    changes, see ``ray_history``)."""
     n_rays: int = 16
     """Horizontal range rays (ranger mode), evenly spaced from +x counter-clockwise."""
     ray_range: float = 5.0
@@ -123,6 +124,12 @@ class EnvConfig:
     """0: physical lidar (MuJoCo rays against the obstacle geoms). > 0: rays against the cylinders grown by
     this margin, m (a C-space range; the footprint radius 0.3555 gives the distance to contact). Analytic,
     cylinders only (see :mod:`drone_nav.envs.rays`)."""
+    ray_history: int = 0
+    """Ranger mode: also observe how each range changed over the last ``ray_history`` intervals of
+    ``history_stride`` control steps (range now minus range then, per ray and interval), so that a moving
+    obstacle's motion is observable (one scan alone cannot tell a moving post from a still one)."""
+    history_stride: int = 5
+    """Control steps per history interval (5 = 0.1 s at 50 Hz)."""
     arrive_speed: float | None = None
     """None: reaching the goal radius is arrival (the paper). A value: arrival also needs the horizontal
     speed at or below it, m/s, so the policy must stop at the goal instead of flying through it."""
@@ -148,8 +155,12 @@ class EnvConfig:
     def __post_init__(self) -> None:
         base.positive(self, "max_command_speed", "speed_limit", "ray_range", "max_altitude")
         base.non_negative(self, "start_noise", "min_altitude", "ray_inflate")
-        base.positive_int(self, "max_episode_steps", "n_rays")
+        base.positive_int(self, "max_episode_steps", "n_rays", "history_stride")
         base.one_of(self, "obs_mode", OBS_MODES)
+        if not (isinstance(self.ray_history, int) and self.ray_history >= 0):
+            raise base.ConfigError(self, "ray_history", f"needs an integer >= 0, got {self.ray_history!r}")
+        if self.ray_history and self.obs_mode != "ranger":
+            raise base.ConfigError(self, "ray_history", "needs obs_mode 'ranger' (the paper observation has no rays)")
         if self.altitude is not None:
             base.positive(self, "altitude")
         if self.arrive_speed is not None:
@@ -162,4 +173,4 @@ class EnvConfig:
     @property
     def obs_dim(self) -> int:
         """Observation size."""
-        return 4 + (self.n_rays if self.obs_mode == "ranger" else 0)
+        return 4 + (self.n_rays * (1 + self.ray_history) if self.obs_mode == "ranger" else 0)

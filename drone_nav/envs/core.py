@@ -271,7 +271,11 @@ class NavCore:
             from drone_nav.envs.robust import Perturbations
 
             self.perturb = Perturbations(self.env_cfg.randomization, self.sim, self.env_cfg.obs_dim,
-                                         1.0 / self.drone_cfg.controller.velocity_hz)
+                                         1.0 / self.drone_cfg.controller.velocity_hz,
+                                         self.env_cfg.n_rays if self.env_cfg.obs_mode == "ranger" else 0)
+        # Range history (EnvConfig.ray_history): the scans of the last ray_history * history_stride steps.
+        depth = self.env_cfg.ray_history * self.env_cfg.history_stride
+        self._scans = np.ones((nsim, depth, self.env_cfg.n_rays), dtype=np.float32)
         self._rays = task.ray_directions(self.env_cfg.n_rays)
         self._rays_xy = np.ascontiguousarray(self._rays[:, :2])  # for the analytic rays
         self._ray_groups = np.zeros(mujoco.mjNGROUP, dtype=np.uint8)
@@ -418,7 +422,13 @@ class NavCore:
         return np.array([w.n_cylinders for w in self.worlds], dtype=np.int64)
 
     def _policy_obs(self, fresh: np.ndarray | None = None) -> np.ndarray:
-        obs = self.observe()
+        """The policy's observations after a step (``fresh`` None) or a reset of the ``fresh`` environments:
+        true observations, the range history advanced (a reset one starts as if all had stood still),
+        then the configured noise, latency and sensor rates."""
+        obs = self.observe(fresh)
+        if self._scans.shape[1] and fresh is None:
+            self._scans = np.roll(self._scans, 1, axis=1)
+            self._scans[:, 0] = obs[:, 4:4 + self.env_cfg.n_rays]
         if self.perturb is None:
             return obs
         return self.perturb.observe(obs, self._noise_rng, fresh)
@@ -438,11 +448,22 @@ class NavCore:
         return circle_ray_distances(self.sim.pos, self._rays_xy, self._circles(self.env_cfg.ray_inflate),
                                     self.env_cfg.ray_range)
 
-    def observe(self) -> np.ndarray:
-        """True observations (N, obs_dim) float32 (see :func:`drone_nav.task.observation`); what the policy
-        gets from :meth:`reset`/:meth:`step` adds the configured noise, latency and sensor rates."""
-        ranges = self.ranges() if self.env_cfg.obs_mode == "ranger" else None
-        return task.observation(self.env_cfg, self.sim.pos, self.sim.vel, self.goal, ranges)
+    def observe(self, fresh: np.ndarray | None = None) -> np.ndarray:
+        """True observations (N, obs_dim) float32 (see :func:`drone_nav.task.observation`; with
+        ``ray_history``, the range changes against the stored scans, which for the ``fresh`` (N,) bool
+        environments are first set to the present scan); what the policy gets from :meth:`reset` /
+        :meth:`step` adds the configured noise, latency and sensor rates."""
+        cfg = self.env_cfg
+        ranges = self.ranges() if cfg.obs_mode == "ranger" else None
+        obs = task.observation(cfg, self.sim.pos, self.sim.vel, self.goal, ranges)
+        if not self._scans.shape[1]:
+            return obs
+        if fresh is not None:
+            self._scans[fresh] = ranges[fresh, None, :]  # type: ignore[index]
+        # _scans[:, k - 1] is the scan of k steps ago (pushed after each step's observation).
+        then = self._scans[:, cfg.history_stride - 1::cfg.history_stride]  # (N, ray_history, n_rays)
+        change = ranges[:, None, :] - then  # type: ignore[index]
+        return np.concatenate([obs, change.reshape(len(obs), -1)], axis=1).astype(np.float32)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray], np.ndarray]:
         """Apply actions (N, 2) in [-1, 1] (clipped) for one control period.

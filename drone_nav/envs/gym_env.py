@@ -21,10 +21,13 @@ from drone_nav.world.layout import World
 
 
 def observation_space(cfg: EnvConfig) -> gym.spaces.Box:
-    """Box of the observation: 4 unbounded task values, then ``n_rays`` ranges in [0, 1] (ranger mode)."""
+    """Box of the observation: 4 unbounded task values, then ``n_rays`` ranges in [0, 1] (ranger mode) and
+    ``ray_history`` x ``n_rays`` range changes in [-1, 1]."""
     low = np.full(cfg.obs_dim, -np.inf, dtype=np.float32)
     high = np.full(cfg.obs_dim, np.inf, dtype=np.float32)
-    low[4:], high[4:] = 0.0, 1.0
+    if cfg.obs_mode == "ranger":
+        low[4:4 + cfg.n_rays], high[4:4 + cfg.n_rays] = 0.0, 1.0
+        low[4 + cfg.n_rays:], high[4 + cfg.n_rays:] = -1.0, 1.0
     return gym.spaces.Box(low, high, dtype=np.float32)
 
 

@@ -20,9 +20,13 @@ from drone_nav.control import layout as L
 class Perturbations:
     """State of the perturbations of N environments (all arrays lead with N)."""
 
-    def __init__(self, cfg: RandomizationConfig, sim: object, obs_dim: int, control_period: float) -> None:
+    def __init__(self, cfg: RandomizationConfig, sim: object, obs_dim: int, control_period: float,
+                 n_ranges: int | None = None) -> None:
         self.cfg = cfg
         self.dt = control_period
+        # The range block that gets range noise: the present scan (the rest of the vector, any range
+        # history, is left as the environment computed it).
+        self.ranges = slice(4, obs_dim if n_ranges is None else 4 + n_ranges)
         n = sim.nsim  # type: ignore[attr-defined]
         model = sim.model  # type: ignore[attr-defined]
         self.body = model.body(names.BODY).id
@@ -94,8 +98,9 @@ class Perturbations:
             o[:, :2] += rng.normal(0.0, c.noise_pos, (n, 2))
         if c.noise_vel > 0:
             o[:, 2:4] += rng.normal(0.0, c.noise_vel, (n, 2))
-        if c.noise_range > 0 and o.shape[1] > 4:
-            o[:, 4:] = np.clip(o[:, 4:] + rng.normal(0.0, c.noise_range, (n, o.shape[1] - 4)), 0.0, 1.0)
+        r = self.ranges
+        if c.noise_range > 0 and r.stop > 4:
+            o[:, r] = np.clip(o[:, r] + rng.normal(0.0, c.noise_range, (n, r.stop - 4)), 0.0, 1.0)
         if fresh is not None:
             self.held[fresh] = o[fresh]
             self.obs_buf[fresh] = self.held[fresh, None, :]
