@@ -30,13 +30,24 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=10)
     ap.add_argument("--json", type=Path)
     ap.add_argument("--plot", type=Path)
+    ap.add_argument("--add", type=Path, action="append", default=[], metavar="JSON",
+                    help="pilots of an earlier run of this script to show beside these (same suite, movers, "
+                         "speeds and episodes)")
     args = ap.parse_args()
     try:
-        pilots = pilot_flags(args.checkpoint, args.baseline, args.expert)
+        pilots = pilot_flags(args.checkpoint, args.baseline, args.expert) if (
+            args.checkpoint or args.baseline or args.expert or not args.add) else []
     except ValueError as err:
         ap.error(str(err))
     res: dict[str, Any] = {"suite": args.suite, "moving": args.moving, "episodes_per_world": args.episodes,
                            "speeds_mps": args.speeds, "pilots": {}}
+    for path in args.add:
+        old = json.loads(path.read_text())
+        same = {k: old.get(k) for k in ("suite", "moving", "episodes_per_world", "speeds_mps")}
+        mine = {k: res[k] for k in same}
+        if same != mine:
+            ap.error(f"--add {path}: recorded with {same}, this run is {mine}")
+        res["pilots"].update(old["pilots"])
     for label, flags in pilots:
         rows = []
         for v in args.speeds:
