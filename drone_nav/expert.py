@@ -41,7 +41,10 @@ class ExpertPilot:
         if hit is not None and hit[0] is world:
             return hit[1], hit[2]
         c = self.cfg
-        main, grid = cost_to_go(world, c.drone_radius + c.margin, c.resolution)
+        if c.soft_margin > 0:  # one field over the footprint's free space, weighted near the obstacles
+            main, grid = cost_to_go(world, c.drone_radius, c.resolution, c.soft_margin, c.soft_weight)
+        else:
+            main, grid = cost_to_go(world, c.drone_radius + c.margin, c.resolution)
         tight, _ = cost_to_go(world, c.drone_radius, c.resolution)
         both = np.stack([main, tight]).astype(np.float32)
         if len(self._cache) >= self._cache_size:

@@ -74,6 +74,31 @@ def test_expert_stops_at_the_goal_when_arrival_needs_low_speed() -> None:
     assert np.all(f.outcome == task.ARRIVED)
 
 
+def test_soft_margin_field_costs_more_near_obstacles_only() -> None:
+    world = generate(WorldConfig(style="corridor", count=15), np.random.default_rng(0))
+    plain, grid = cost_to_go(world, 0.36, 0.1)
+    soft, _ = cost_to_go(world, 0.36, 0.1, soft_margin=0.6, soft_weight=3.0)
+    np.testing.assert_array_equal(np.isfinite(plain), np.isfinite(soft))  # the same free space
+    ok = np.isfinite(plain)
+    assert np.all(soft[ok] >= plain[ok] - 1e-9) and soft[ok].max() > plain[ok].max()
+    empty, _ = cost_to_go(_open_world(), 0.36, 0.1, soft_margin=0.6, soft_weight=3.0)
+    flat, _ = cost_to_go(_open_world(), 0.36, 0.1)
+    cy, cx = grid.cell_of(np.array([5.0, 5.0]))  # far from the walls the weights are 1
+    assert empty[cy, cx] == pytest.approx(flat[cy, cx])
+
+
+def test_soft_margin_expert_threads_a_narrow_gap_that_the_hard_margin_grazes() -> None:
+    """corridor-15-900001 (held-out): its way leads through a gap the 0.25 m hard margin closes; the
+    hard-margin expert then follows the footprint-only field along one post and touches it."""
+    from drone_nav.world import load_world
+
+    world = load_world(Path(__file__).parents[1] / "eval" / "suites" / "heldout" / "corridor-15-900001.json")
+    hard = fly(NavCore(world, 10, seed=0), ExpertPilot(ExpertConfig(a_lat=6.0, soft_margin=0.0)))
+    soft = fly(NavCore(world, 10, seed=0), ExpertPilot(ExpertConfig(a_lat=6.0, soft_margin=0.6)))
+    assert np.sum(hard.outcome == task.COLLISION) >= 2
+    assert np.all(soft.outcome == task.ARRIVED)
+
+
 def test_expert_dodges_a_mover_coming_head_on() -> None:
     """A post moving down the start-goal diagonal at 2 m/s: blind to movers, the expert flies into it;
     seeing them, it steps aside and arrives."""
@@ -124,7 +149,7 @@ def test_expert_fields_follow_each_environments_own_world() -> None:
     pilot.reset(core, np.arange(4))
     cfg = pilot.cfg
     for i, w in enumerate(core.worlds):
-        own, _ = cost_to_go(w, cfg.drone_radius + cfg.margin, cfg.resolution)
+        own, _ = cost_to_go(w, cfg.drone_radius, cfg.resolution, cfg.soft_margin, cfg.soft_weight)
         got = pilot.fields[i, 0, :own.shape[0], :own.shape[1]]
         np.testing.assert_array_equal(np.isfinite(got), np.isfinite(own))
         assert np.all(np.isinf(pilot.fields[i, 0, own.shape[0]:]))

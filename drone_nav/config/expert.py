@@ -12,8 +12,9 @@ class ExpertConfig:
     """A pilot that knows the whole (static) map: it descends a cost-to-go field towards the goal.
 
     The field is the 8-connected grid distance to the goal (m) around the obstacles inflated by the
-    footprint plus ``margin``; a second field without the margin takes over when the drone is inside
-    it. Each control step the expert traces the descent path ahead (``trace_steps`` steps of ``step`` m,
+    footprint, weighted within ``soft_margin`` of them (or, with ``soft_margin`` = 0, around obstacles
+    inflated by the footprint plus a hard ``margin``); a second, unweighted field takes over where the
+    first has no way. Each control step the expert traces the descent path ahead (``trace_steps`` steps of ``step`` m,
     each to the candidate nearest the goal among ``n_dirs`` reached along a free segment), aims at a
     point on it and flies as fast as the turns of that path allow (see ``a_lat``), capped at ``speed``.
     """
@@ -22,17 +23,25 @@ class ExpertConfig:
     """Cruise speed cap, m/s (the task's Max_speed, EnvConfig.speed_limit)."""
     min_speed: float = 1.0
     """Speed floor, m/s (so it never stalls)."""
-    a_lat: float = 6.0
+    a_lat: float = 7.0
     """Lateral acceleration the turn speed law allows, m/s^2 (lower: slower, safer turns; the velocity
-    loop's own limit is max_acc_xy = 6.5 m/s^2). Held-out suite, 5 episodes per world: 4 -> 100 %,
-    2.56 x the min-time bound; 6 (with trace_steps 12) -> 100 %, 2.31 x; 8 -> 91 %, 2.01 x."""
+    loop's own limit is max_acc_xy = 6.5 m/s^2). Held-out suite (docs/eval.md): 4 (hard margin, 8 traced
+    steps) -> 100 %, 2.58 x the min-time bound; 6 (12 steps) -> 98.75 %, 2.31 x; 7 with the soft margin
+    0.6 m -> 100 %, 2.14 x."""
     brake: float = 4.0
     """Deceleration of the stop at the goal (only with EnvConfig.arrive_speed): the speed cap is
     sqrt(arrive_speed^2 + 2 brake d), d = distance left after the lead time, m/s^2."""
     drone_radius: float = 0.36
     """Footprint radius used to inflate the obstacles, m (frame + rotors: 0.3555)."""
     margin: float = 0.25
-    """Extra clearance of the main field, m."""
+    """Extra clearance of the main field when it has a hard margin (``soft_margin`` = 0), m."""
+    soft_margin: float = 0.6
+    """0: the main field is the grid distance around obstacles grown by ``margin`` (a hard margin). > 0:
+    instead the distance over the footprint's free space weighted near obstacles (cost x up to
+    1 + ``soft_weight`` within ``soft_margin`` m of them, :func:`~drone_nav.world.solvable.cost_to_go`),
+    so narrow gaps are flown down the middle, m."""
+    soft_weight: float = 3.0
+    """Peak cost factor increase of the soft margin (at contact distance)."""
     resolution: float = 0.1
     """Field grid cell, m."""
     step: float = 0.4
@@ -61,7 +70,7 @@ class ExpertConfig:
     def __post_init__(self) -> None:
         base.positive(self, "speed", "min_speed", "a_lat", "brake", "drone_radius", "resolution", "step",
                       "carrot_time")
-        base.non_negative(self, "margin", "predict", "mover_window", "mover_margin")
+        base.non_negative(self, "margin", "predict", "mover_window", "mover_margin", "soft_margin", "soft_weight")
         base.positive_int(self, "n_dirs", "trace_steps")
         if self.min_speed > self.speed:
             raise base.ConfigError(self, "min_speed", f"{self.min_speed} m/s is above speed {self.speed} m/s")

@@ -376,12 +376,18 @@ def is_solvable(world: World, drone_radius: float = DEFAULT_DRONE_RADIUS,
 
 
 def cost_to_go(world: World, drone_radius: float = DEFAULT_DRONE_RADIUS,
-               resolution: float = DEFAULT_RESOLUTION) -> tuple[np.ndarray, OccupancyGrid]:
+               resolution: float = DEFAULT_RESOLUTION, soft_margin: float = 0.0,
+               soft_weight: float = 0.0) -> tuple[np.ndarray, OccupancyGrid]:
     """Grid distance to the goal from every cell (m), (ny, nx), ``inf`` where blocked or cut off.
 
     The same 8-connected grid as :func:`shortest_path` (obstacles and walls inflated by ``drone_radius``),
     one Dijkstra from the goal cell over all cells (~7 ms for 160 x 160 cells). A goal cell that is
     blocked is replaced by the nearest free cell. Needs scipy.
+
+    With ``soft_margin`` > 0 the distance is weighted near the inflated obstacles: a move costs its length
+    times 1 + ``soft_weight`` (1 - c / ``soft_margin``) (mean of its two cells), c = the cell's distance to
+    the nearest blocked cell (m), for c < ``soft_margin``. Paths then keep off the obstacles where there is
+    room and pass the middle of a narrow gap instead of grazing one side.
     """
     if _scipy_dijkstra is None:  # pragma: no cover
         raise ImportError("cost_to_go needs scipy")
@@ -397,6 +403,12 @@ def cost_to_go(world: World, drone_radius: float = DEFAULT_DRONE_RADIUS,
         k = int(np.argmin((fy - gy) ** 2 + (fx - gx) ** 2))
         gy, gx = int(fy[k]), int(fx[k])
     src, dst, cost = _edges(free, grid.resolution)
+    if soft_margin > 0.0 and soft_weight > 0.0:
+        from scipy import ndimage
+
+        clear = ndimage.distance_transform_edt(free) * grid.resolution  # m to the nearest blocked cell
+        factor = (1.0 + soft_weight * np.clip(1.0 - clear / soft_margin, 0.0, 1.0)).ravel()
+        cost = cost * 0.5 * (factor[src] + factor[dst])
     graph = csr_matrix((cost, (src, dst)), shape=(free.size, free.size))
     dist = _scipy_dijkstra(graph, directed=True, indices=gy * nx + gx)
     field[:] = dist.reshape(ny, nx)
