@@ -217,10 +217,7 @@ def resolve_config(args: TrainArgs) -> dict[str, Any]:
         icfg, ecfg = imitation_configs(preset["imitation"])
         if env_cfg.obs_mode != "ranger":
             raise ConfigError("preset", "imitation", "DAgger needs [env] obs_mode = 'ranger'")
-        per_round = icfg.steps_per_iteration * out["ppo"]["num_envs"]
-        if icfg.max_samples < per_round:
-            raise ConfigError(icfg, "max_samples", f"{icfg.max_samples} cannot hold one round "
-                              f"(steps_per_iteration x num_envs = {per_round})")
+        icfg.check_round(out["ppo"]["num_envs"])  # before the run directory exists
         out["imitation"] = {**asdict(icfg), "expert": asdict(ecfg)}
         out["freeze_obs_stats"] = True
         out["critic_warmup"] = icfg.critic_warmup

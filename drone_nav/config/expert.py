@@ -117,3 +117,10 @@ class ImitationConfig:
         if self.critic_warmup < 0:
             raise base.ConfigError(self, "critic_warmup", f"must be >= 0, got {self.critic_warmup}")
 
+    def check_round(self, num_envs: int) -> None:
+        """Raise ConfigError when ``max_samples`` cannot hold one round of ``num_envs`` drones."""
+        per_round = self.steps_per_iteration * num_envs
+        if self.max_samples < per_round:
+            raise base.ConfigError(self, "max_samples", f"{self.max_samples} cannot hold one round "
+                                   f"(steps_per_iteration x num_envs = {per_round})")
+

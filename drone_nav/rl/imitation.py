@@ -54,9 +54,7 @@ def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, i
     if env_cfg.obs_mode != "ranger":
         raise ConfigError(env_cfg, "obs_mode", "DAgger needs 'ranger': the 4-D paper observation cannot see obstacles")
     n = ppo_cfg.num_envs
-    if icfg.max_samples < icfg.steps_per_iteration * n:
-        raise ConfigError(icfg, "max_samples", f"{icfg.max_samples} cannot hold one round "
-                          f"(steps_per_iteration x num_envs = {icfg.steps_per_iteration * n})")
+    icfg.check_round(n)
     seed = ppo_cfg.seed
     core = NavCore(world, n, env_cfg=env_cfg, nthread=ppo_cfg.env_threads, seed=iteration_seed(seed, 0, 7))
     expert = ExpertPilot(expert_cfg)
