@@ -36,13 +36,14 @@ from drone_nav.config.ppo import PPOConfig
 from drone_nav.config.world import WORLD_STYLES, WorldConfig
 from drone_nav.envs.core import MixedWorlds, NavCore
 from drone_nav.rl import ppo
-from drone_nav.rl.checkpoint import CheckpointError, load_checkpoint, save_checkpoint, world_description
+from drone_nav.rl.checkpoint import CheckpointError, fits, load_checkpoint, save_checkpoint, world_description
 from drone_nav.rl.collection import LocalCollection, WorkerLostError
 from drone_nav.rl.evaluate import EvalResult, evaluate
 from drone_nav.rl.models import make_actor, make_critic
 from drone_nav.rl.policy import PolicyPilot
-from drone_nav.world import default_world, generate, load_world
-from drone_nav.world.layout import World
+from drone_nav.usage import UsageError, check_output_dir, fail
+from drone_nav.world import default_world, generate, is_solvable, load_world
+from drone_nav.world.layout import World, WorldError
 
 PRESET_DIR = Path(__file__).resolve().parent.parent / "train"
 """Where ``--preset NAME`` finds ``NAME.toml``."""
@@ -93,6 +94,9 @@ class TrainArgs:
     """CPUs per Ray worker (also its MuJoCo batch threads)."""
     ray_max_restarts: int = 2
     """Replace dead Ray workers this many times before stopping (the run stays resumable)."""
+    allow_unsolvable: bool = False
+    """Train even when the world has no collision-free path from start to goal for the drone's footprint
+    (refused by default: every episode could only time out or collide)."""
 
 
 class TrainingStoppedError(RuntimeError):
@@ -180,6 +184,67 @@ def make_world(source: dict[str, Any]) -> World | MixedWorlds:
     if source["kind"] == "file":
         return load_world(source["path"])
     return default_world()
+
+
+RESUME_FIXED = ("preset", "preset_file", "world_style", "world_seed", "world_file", "obs_mode", "num_envs", "seed",
+                "run_dir", "init_from", "allow_unsolvable")
+"""TrainArgs fields that a resumed run takes from its checkpoint: giving them with --resume is refused."""
+
+
+def _flag(name: str) -> str:
+    return "--" + name.replace("_", "-")
+
+
+def check_args(args: TrainArgs) -> None:
+    """Refuse option values that cannot apply, before anything is built (see :class:`UsageError`).
+
+    Raises:
+        UsageError: naming the flag: ``--stop-after`` < 1, ``--target-success`` outside (0, 1], an unknown
+            ``--world-style`` or one given with ``--world-file``, with ``--resume`` any option the checkpoint
+            fixes (:data:`RESUME_FIXED`), a ``--run-dir`` that is a file, unwritable, or already holds files.
+    """
+    if args.stop_after is not None and args.stop_after < 1:
+        raise UsageError("--stop-after", f"must be >= 1 iteration, got {args.stop_after}")
+    if args.target_success is not None and not 0.0 < args.target_success <= 1.0:
+        raise UsageError("--target-success", f"is a success fraction in (0, 1] (e.g. 0.95), got {args.target_success}")
+    if args.world_style is not None and args.world_file is not None:
+        raise UsageError("--world-style", "give either --world-style or --world-file, not both")
+    if args.world_style is not None and args.world_style not in WORLD_STYLES:
+        raise UsageError("--world-style", f"unknown style {args.world_style!r} (one of {', '.join(WORLD_STYLES)})")
+    if args.resume is not None:
+        default = TrainArgs()
+        given = [_flag(k) for k in RESUME_FIXED if getattr(args, k) != getattr(default, k)]
+        if given:
+            raise UsageError(given[0], f"cannot change a resumed run (its checkpoint fixes {', '.join(given)}); "
+                             "drop them, or start a new run with --run-dir NEW_DIR")
+        if not (args.resume / "checkpoints" / "latest.pt").is_file():
+            raise UsageError("--resume", f"{args.resume} holds no checkpoints/latest.pt (not a run directory)")
+    if args.run_dir is not None:
+        check_output_dir("--run-dir", args.run_dir)
+        if args.run_dir.is_dir() and any(args.run_dir.iterdir()):
+            raise UsageError("--run-dir", f"{args.run_dir} is not empty (it would be overwritten); continue that run "
+                             f"with --resume {args.run_dir}, or give a new directory")
+
+
+def _world_flag(source: dict[str, Any]) -> str:
+    return {"file": "--world-file", "style": "--world-style"}.get(source["kind"], "--preset-file")
+
+
+def check_solvable(world: World | MixedWorlds, source: dict[str, Any]) -> None:
+    """Refuse a fixed training world that has no collision-free path for the drone's footprint.
+
+    Raises:
+        UsageError: naming the flag that chose the world, with the hint ``--allow-unsolvable``.
+    """
+    if not isinstance(world, World):
+        return
+    from drone_nav.config import AirframeConfig
+
+    footprint = AirframeConfig().footprint_radius
+    if not is_solvable(world, footprint):
+        raise UsageError(_world_flag(source), f"world {world.name!r} has no collision-free path from start to goal "
+                         f"for the drone's {footprint:.3g} m footprint: every episode could only time out or "
+                         "collide (--allow-unsolvable trains on it anyway)")
 
 
 def resolve_config(args: TrainArgs) -> dict[str, Any]:
@@ -286,6 +351,7 @@ def _mean(x: torch.Tensor) -> float:
 def train(args: TrainArgs) -> dict[str, Any]:
     """Run (or resume) one training run; returns a summary (frames, time, best and last evaluation)."""
     # ---- set-up: config, run dir, world, env, networks, PPO pieces
+    check_args(args)
     ckpt = None
     if args.resume is not None:
         run_dir = args.resume
@@ -297,10 +363,15 @@ def train(args: TrainArgs) -> dict[str, Any]:
         config = resolve_config(args)
         if args.init_from is not None:
             config["init_from"] = str(args.init_from)
-        run_dir = args.run_dir or Path("runs") / datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+        run_dir = args.run_dir or _new_run_dir()
     cfg = PPOConfig.from_dict(config["ppo"])
     env_cfg = env_config_from_dict(config["env"])
-    world = make_world(config["world_source"])
+    try:
+        world = make_world(config["world_source"])
+    except WorldError as err:
+        raise UsageError("--resume" if ckpt is not None else _world_flag(config["world_source"]), str(err)) from err
+    if ckpt is None and not args.allow_unsolvable:
+        check_solvable(world, config["world_source"])
     # The world a checkpoint describes (eval's fallback): the training world, or the default world for a mix.
     shown = world if isinstance(world, World) else default_world()
     backend = _backend_description(args)
@@ -327,16 +398,17 @@ def train(args: TrainArgs) -> dict[str, Any]:
             config["freeze_obs_stats"] = True
             config["critic_warmup"] = warm
     if ckpt is not None:
-        actor.load_state_dict(ckpt["actor"])
-        critic.load_state_dict(ckpt["critic"])
-        optimizer.load_state_dict(ckpt["optimizer"])
-        if stats is not None:
-            stats.load_state_dict(ckpt["obs_stats"])
-        start_iter, frames, wall = int(ckpt["iteration"]), int(ckpt["frames"]), float(ckpt["wall_time"])
-        hist = ckpt["history"]
-        returns, best_success = hist["returns"].tolist(), float(hist["best_success"])
-        best_time = float(hist.get("best_time", math.inf))
-        solved_s = hist.get("solved_s")
+        with fits(run_dir / "checkpoints" / "latest.pt"):
+            actor.load_state_dict(ckpt["actor"])
+            critic.load_state_dict(ckpt["critic"])
+            optimizer.load_state_dict(ckpt["optimizer"])
+            if stats is not None:
+                stats.load_state_dict(ckpt["obs_stats"])
+            start_iter, frames, wall = int(ckpt["iteration"]), int(ckpt["frames"]), float(ckpt["wall_time"])
+            hist = ckpt["history"]
+            returns, best_success = hist["returns"].tolist(), float(hist["best_success"])
+            best_time = float(hist.get("best_time", math.inf))
+            solved_s = hist.get("solved_s")
     if args.backend == "ray":
         from drone_nav.rl.collection import RayCollection, RayOptions
 
@@ -569,6 +641,17 @@ def _init_from(path: Path, actor: torch.nn.Module, critic: torch.nn.Module,
     return int(src["config"].get("critic_warmup", ImitationConfig().critic_warmup))
 
 
+def _new_run_dir() -> Path:
+    """runs/<timestamp>, with a -2, -3, ... suffix when a run started in the same second."""
+    base = Path("runs") / datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    path, k = base, 1
+    while path.exists():
+        k += 1
+        path = base.with_name(f"{base.name}-{k}")
+    check_output_dir("--run-dir", path)
+    return path
+
+
 def _backend_description(args: TrainArgs) -> dict[str, Any]:
     if args.backend == "local":
         return {"kind": "local"}
@@ -589,12 +672,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
 
 def cli() -> None:
-    """``python -m drone_nav.train`` / ``drone-nav-train``: :func:`main`, with bad input (config, preset,
-    checkpoint) reported as one line naming the problem instead of a traceback (exit status 1)."""
+    """``python -m drone_nav.train`` / ``drone-nav-train``: :func:`main`, with bad input (option, config, preset,
+    world file, checkpoint, run directory) reported as one line naming the problem instead of a traceback
+    (exit status 2, :mod:`drone_nav.usage`)."""
     try:
         main()
-    except (ConfigError, CheckpointError) as err:
-        raise SystemExit(f"drone_nav.train: error: {err}") from None
+    except (UsageError, ConfigError, CheckpointError, WorldError) as err:
+        fail("drone_nav.train", err)
 
 
 if __name__ == "__main__":

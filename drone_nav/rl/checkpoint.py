@@ -14,6 +14,8 @@ from __future__ import annotations
 import io
 import json
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +30,8 @@ FORMAT = 1
 """Checkpoint layout version."""
 REQUIRED = ("format", "version", "config", "world", "iteration", "frames", "actor", "critic", "optimizer",
             "obs_stats", "rng", "history")
+CONFIG_REQUIRED = ("ppo", "env", "world_source")
+"""Entries of the resolved run config (``config``) every checkpoint carries."""
 
 
 class CheckpointError(RuntimeError):
@@ -81,7 +85,36 @@ def load_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
         state["world"] = json.loads(state["world"])
     except (TypeError, json.JSONDecodeError) as err:
         raise CheckpointError(f"checkpoint {path}: config/world are not valid JSON ({err})") from err
+    config = state["config"]
+    if not isinstance(config, dict) or not isinstance(state["world"], dict):
+        raise CheckpointError(f"checkpoint {path}: config and world must be JSON objects")
+    missing = [k for k in CONFIG_REQUIRED if not isinstance(config.get(k), dict)]
+    if missing:
+        raise CheckpointError(f"checkpoint {path}: config lacks the {missing} tables")
+    for k in ("actor", "critic", "obs_stats"):
+        if not isinstance(state[k], dict):
+            raise CheckpointError(f"checkpoint {path}: {k} must be a state dict, got {type(state[k]).__name__}")
     return state
+
+
+@contextmanager
+def fits(path: str | os.PathLike[str]) -> Iterator[None]:
+    """Turn the errors of using a loaded checkpoint (its networks or config do not fit each other: a
+    hand-edited or foreign file) into a :class:`CheckpointError` naming ``path`` (one line)."""
+    try:
+        yield
+    except CheckpointError:
+        raise
+    except (KeyError, IndexError, TypeError, ValueError, RuntimeError, AttributeError) as err:
+        lines = [ln.strip() for ln in str(err).strip().splitlines() if ln.strip()]
+        if len(lines) > 1 and lines[0].startswith("Error(s) in loading state_dict"):
+            lines = lines[1:]  # torch: a header line, then one line per offending tensor
+        text = "; ".join(lines)
+        text = text if len(text) <= 300 else text[:297] + "..."
+        if isinstance(err, KeyError):
+            text = f"missing entry {text}"
+        raise CheckpointError(f"checkpoint {path} does not fit its own config (hand-edited or from other code?): "
+                              f"{type(err).__name__}: {text}") from err
 
 
 def world_from_description(d: dict[str, Any]) -> World:
