@@ -8,3 +8,7 @@ controller running natively inside ``mj_step``.
 from __future__ import annotations
 
 __version__ = "0.1.0"
+
+from drone_nav import gl as _gl  # before anything of ours imports mujoco
+
+_gl.guard()  # an unusable MUJOCO_GL must not break runs that render nothing (drone_nav/gl.py)

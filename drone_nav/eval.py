@@ -8,21 +8,25 @@ Examples::
     python -m drone_nav.eval --checkpoint CKPT --baseline pid --suite random:0,lattice:3
 
 Worlds: ``--layout FILE`` (plain ``x,y[,radius]`` text, default start (0, 0), goal (10, 10), height
-1 m; or the JSON form), ``--style S --seed K``, ``--suite`` (a directory of world files, or
-``style:seed`` pairs), else the checkpoint's own training world (or the default world).
+1 m; or the JSON form), ``--style S --world-seed K``, ``--suite`` (a directory of world files, or
+``style:seed`` pairs), else the checkpoint's own training world (or the default world). ``--moving M``
+adds moving cylinders to whichever world is flown.
 Each world gets ``--episodes`` episodes with seeded start perturbations (``--seed``). The JSON schema is
-documented in ``docs/eval.md``.
+documented in ``docs/eval.md``. Bad input (an option's value, a world file, a checkpoint, an output path, a
+video size or an OpenGL backend that cannot work) is refused before anything is flown, with one line naming
+the flag (exit status 2).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 SCHEMA = "drone_nav.eval/1"
 
@@ -46,28 +50,39 @@ def pilot_flags(checkpoints: Sequence[str], baseline: bool, expert: bool = False
     return out
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a usage error in one line (``prog: error: ...``, exit status 2)."""
+
+    def error(self, message: str) -> NoReturn:
+        from drone_nav.usage import EXIT_USAGE
+
+        self.exit(EXIT_USAGE, f"drone_nav.eval: error: {message}\n")
+
+
 def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(prog="python -m drone_nav.eval", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = _Parser(prog="python -m drone_nav.eval", description=__doc__,
+                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--checkpoint", type=Path, help="policy checkpoint (.pt) written by drone_nav.train")
     ap.add_argument("--baseline", choices=["pid", "expert"],
                     help="also (or only) fly a classical pilot: pid = planner + PID tracker (the paper's baseline), "
                          "expert = the privileged cost-to-go expert (the DAgger teacher)")
     ap.add_argument("--baseline-speed", type=float, default=None,
-                    help="baseline cruise speed limit, m/s (default: pid 3, expert 8)")
+                    help="baseline cruise speed limit, m/s, up to the command limit (default: pid 3, expert 8)")
     ap.add_argument("--layout", type=Path, help="world file (.txt/.csv plain map, or .json)")
-    ap.add_argument("--style", help="generator style (with --seed-world)")
+    ap.add_argument("--style", help="generator style (with --world-seed)")
     ap.add_argument("--world-seed", type=int, default=0, help="generator seed for --style")
     ap.add_argument("--suite", help="directory of world files, or comma-separated style:seed pairs")
     ap.add_argument("--moving", type=int, default=0,
-                    help="moving cylinders added to every world (generated or loaded), seeded per world")
+                    help="moving cylinders added to every world (generated, loaded or the default), seeded per world")
     ap.add_argument("--moving-speed", type=float, default=1.0, help="their speed, m/s")
     ap.add_argument("--episodes", type=int, default=100, help="episodes per world")
     ap.add_argument("--seed", type=int, default=0, help="seed of the start perturbations")
-    ap.add_argument("--start-noise", type=float, default=None, help="start perturbation, +-m per axis")
+    ap.add_argument("--start-noise", type=float, default=None,
+                    help="start perturbation, +-m per horizontal axis (refused if it can leave the arena or "
+                         "start inside a cylinder)")
     ap.add_argument("--max-steps", type=int, default=None, help="control steps per episode (default: config)")
     ap.add_argument("--latency", type=float, default=None,
-                    help="observation and action latency, s each (rounded to 20 ms control periods)")
+                    help="observation and action latency, s each, 0-1 (rounded to 20 ms control periods)")
     ap.add_argument("--randomize", action="store_true",
                     help="keep the checkpoint's training randomisation (default: the nominal drone, exact sensors)")
     ap.add_argument("--hold", type=float, default=0.0,
@@ -75,17 +90,69 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     ap.add_argument("--json", type=Path, help="write the metrics here (schema: docs/eval.md)")
     ap.add_argument("--plot", type=Path, help="Figure 12/13b-style plot of the first world (PNG)")
     ap.add_argument("--video", type=Path, help="MP4 of episode 0 of the first world (chase + top views)")
-    ap.add_argument("--video-size", type=int, nargs=2, default=(640, 480), metavar=("W", "H"))
+    ap.add_argument("--video-size", type=int, nargs=2, default=(640, 480), metavar=("W", "H"),
+                    help="pixels of each of the two views, within the model's offscreen buffer (1280 x 720)")
     args = ap.parse_args(argv)
     if args.checkpoint is None and args.baseline is None:
         ap.error("give --checkpoint and/or --baseline pid")
     if args.episodes < 1:
-        ap.error("--episodes must be >= 1")
-    if not args.hold >= 0.0:
-        ap.error("--hold must be >= 0 s")
+        ap.error(f"--episodes: must be >= 1, got {args.episodes}")
+    if not (math.isfinite(args.hold) and args.hold >= 0.0):
+        ap.error(f"--hold: must be >= 0 s, got {args.hold}")
+    if args.moving < 0:
+        ap.error(f"--moving: must be >= 0 cylinders, got {args.moving}")
+    if not (math.isfinite(args.moving_speed) and args.moving_speed >= 0.0):
+        ap.error(f"--moving-speed: must be a finite speed >= 0 m/s, got {args.moving_speed}")
+    if args.start_noise is not None and not (math.isfinite(args.start_noise) and args.start_noise >= 0.0):
+        ap.error(f"--start-noise: must be a finite distance >= 0 m, got {args.start_noise}")
+    if args.max_steps is not None and args.max_steps < 1:
+        ap.error(f"--max-steps: must be >= 1 control step, got {args.max_steps}")
+    if args.latency is not None and not (math.isfinite(args.latency) and 0.0 <= args.latency <= 1.0):
+        ap.error(f"--latency: must be in [0, 1] s, got {args.latency}")
+    if args.baseline_speed is not None and not (math.isfinite(args.baseline_speed) and args.baseline_speed > 0.0):
+        ap.error(f"--baseline-speed: must be a finite speed > 0 m/s, got {args.baseline_speed}")
+    if args.baseline_speed is not None and args.baseline is None:
+        ap.error("--baseline-speed: needs --baseline pid or --baseline expert")
+    if min(args.video_size) < 1:
+        ap.error(f"--video-size: W and H must be >= 1 pixel, got {' '.join(map(str, args.video_size))}")
     if sum(x is not None for x in (args.layout, args.style, args.suite)) > 1:
         ap.error("give at most one of --layout, --style, --suite")
+    from drone_nav.config.world import WORLD_STYLES
+
+    if args.style is not None and args.style not in WORLD_STYLES:
+        ap.error(f"--style: unknown style {args.style!r} (one of {', '.join(WORLD_STYLES)})")
+    from drone_nav.usage import UsageError, check_output_file
+
+    try:
+        for flag in ("json", "plot", "video"):
+            if getattr(args, flag) is not None:
+                check_output_file(f"--{flag}", getattr(args, flag))
+    except UsageError as err:
+        ap.error(str(err))
     return args
+
+
+def _suite_items(text: str) -> list[tuple[str, int]]:
+    """``style:seed`` pairs of ``--suite`` (seed default 0). Raises UsageError naming ``--suite``."""
+    from drone_nav.config.world import WORLD_STYLES
+    from drone_nav.usage import UsageError
+
+    out = []
+    for item in text.split(","):
+        style, _, seed = item.strip().partition(":")
+        if style not in WORLD_STYLES:
+            looks_like_path = "/" in text or os.sep in text or Path(text).suffix or Path(text).exists()
+            if looks_like_path:
+                what = "is not a directory" if Path(text).exists() else "no such directory"
+                raise UsageError("--suite", f"{text}: {what} (give a directory of world files, or style:seed pairs)")
+            raise UsageError("--suite", f"{item.strip()!r}: unknown style {style!r} (one of {', '.join(WORLD_STYLES)}; "
+                             "or give a directory of world files)")
+        try:
+            out.append((style, int(seed or 0)))
+        except ValueError:
+            raise UsageError("--suite", f"{item.strip()!r}: the seed after ':' must be an integer, "
+                             f"got {seed!r}") from None
+    return out
 
 
 def _worlds(args: argparse.Namespace, fallback: Any) -> list[Any]:
@@ -107,8 +174,17 @@ def _worlds(args: argparse.Namespace, fallback: Any) -> list[Any]:
         cfg = WorldConfig(moving=args.moving, moving_speed=args.moving_speed)
         return add_movers(cfg, world, np.random.default_rng([args.seed, k, 7]))
 
+    from drone_nav.usage import UsageError
+    from drone_nav.world.layout import WorldError
+
+    def loaded(path: Path, flag: str) -> Any:
+        try:
+            return load_world(path)
+        except WorldError as err:
+            raise UsageError(flag, str(err)) from err
+
     if args.layout is not None:
-        return [with_movers(load_world(args.layout), 0)]
+        return [with_movers(loaded(args.layout, "--layout"), 0)]
     if args.style is not None:
         return [styled(args.style, args.world_seed)]
     if args.suite is not None:
@@ -116,14 +192,36 @@ def _worlds(args: argparse.Namespace, fallback: Any) -> list[Any]:
         if p.is_dir():
             files = sorted(f for f in p.iterdir() if f.suffix in (".txt", ".csv", ".json"))
             if not files:
-                raise SystemExit(f"error: suite directory {p} has no .txt/.csv/.json world files")
-            return [with_movers(load_world(f), k) for k, f in enumerate(files)]
-        out = []
-        for item in args.suite.split(","):
-            style, _, seed = item.partition(":")
-            out.append(styled(style.strip(), int(seed or 0)))
-        return out
-    return [fallback]
+                raise UsageError("--suite", f"directory {p} has no .txt/.csv/.json world files")
+            return [with_movers(loaded(f, "--suite"), k) for k, f in enumerate(files)]
+        return [styled(style, seed) for style, seed in _suite_items(args.suite)]
+    return [with_movers(fallback, 0)]
+
+
+def _check_starts(worlds: list[Any], noise: float, footprint: float) -> None:
+    """Every perturbed start (start +- ``noise`` m in x and y) lies in the arena with the drone's footprint
+    inside it, and outside every cylinder. Raises UsageError naming ``--start-noise``."""
+    import numpy as np
+
+    from drone_nav.usage import UsageError
+
+    for w in worlds:
+        x, y = float(w.start[0]), float(w.start[1])
+        b = w.bounds
+        if x - noise - footprint < b[0] or x + noise + footprint > b[2] or y - noise - footprint < b[1] \
+                or y + noise + footprint > b[3]:
+            raise UsageError("--start-noise", f"{noise} m would start the drone outside the arena of world "
+                             f"{w.name!r} (start ({x}, {y}), bounds {tuple(b.tolist())}, footprint {footprint:.3g} m)")
+        if len(w.cylinders):
+            c = w.cylinders
+            # Nearest point of the start square [x +- noise] x [y +- noise] to each cylinder axis.
+            nx = np.clip(c[:, 0], x - noise, x + noise)
+            ny = np.clip(c[:, 1], y - noise, y + noise)
+            inside = np.hypot(c[:, 0] - nx, c[:, 1] - ny) < c[:, 2]
+            if inside.any():
+                k = int(np.argmax(inside))
+                raise UsageError("--start-noise", f"{noise} m can start the drone inside the cylinder at "
+                                 f"({c[k, 0]}, {c[k, 1]}) in world {w.name!r} (start ({x}, {y}))")
 
 
 def _overall(rows: list[dict[str, Any]]) -> dict[str, Any]:
@@ -164,9 +262,9 @@ def _table(label: str, rows: list[dict[str, Any]], overall: dict[str, Any]) -> s
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     """Run the evaluation; returns the JSON document that ``--json`` writes."""
     args = _parse(argv)
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    if os.environ["MUJOCO_GL"] in ("egl", "osmesa"):
-        os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+    from drone_nav import gl
+
+    gl.choose_headless()  # before MuJoCo is imported; an unusable backend only matters with --video
     import dataclasses
 
     from drone_nav.analysis import accel_time_bound
@@ -182,9 +280,14 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     fallback = default_world()
     meta: dict[str, Any] = {}
     if args.checkpoint is not None:
+        from drone_nav.rl.checkpoint import CheckpointError, fits
         from drone_nav.rl.policy import PolicyPilot
 
-        policy = PolicyPilot.from_checkpoint(args.checkpoint)
+        try:
+            with fits(args.checkpoint):
+                policy = PolicyPilot.from_checkpoint(args.checkpoint)
+        except CheckpointError as err:
+            raise CheckpointError(f"--checkpoint: {err}") from err
         pilots["policy"] = policy
         env_cfg = policy.env_cfg
         fallback = policy.world
@@ -211,11 +314,32 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         lat = (args.latency, args.latency)
         changes["randomization"] = dataclasses.replace(changes.get("randomization", env_cfg.randomization),
                                                        obs_latency=lat, action_latency=lat)
-    env_cfg = dataclasses.replace(env_cfg, **changes)
-    worlds = _worlds(args, fallback)
-    from drone_nav.config import AirframeConfig
+    from drone_nav.config import AirframeConfig, ConfigError
+    from drone_nav.usage import UsageError
+    from drone_nav.world import is_solvable
 
+    try:
+        env_cfg = dataclasses.replace(env_cfg, **changes)
+    except ConfigError as err:
+        flag = {"start_noise": "--start-noise", "max_episode_steps": "--max-steps", "obs_latency": "--latency",
+                "action_latency": "--latency"}.get(err.field, "--checkpoint")
+        raise UsageError(flag, err.reason) from err
+    if args.baseline_speed is not None and args.baseline_speed > env_cfg.max_command_speed:
+        raise UsageError("--baseline-speed", f"{args.baseline_speed} m/s is above the command limit "
+                         f"{env_cfg.max_command_speed} m/s (EnvConfig.max_command_speed): the drone could not fly it")
+    worlds = _worlds(args, fallback)
     footprint = AirframeConfig().footprint_radius  # frame + rotors, m
+    _check_starts(worlds, env_cfg.start_noise, footprint)
+    solvable = [is_solvable(w, footprint) for w in worlds]
+    for w, ok in zip(worlds, solvable, strict=True):
+        if not ok:
+            if args.baseline == "pid":
+                raise UsageError("--baseline", f"pid: world {w.name!r} has no collision-free path from start to goal "
+                                 f"for the drone's {footprint:.3g} m footprint, so the planner has nothing to track")
+            print(f"drone_nav.eval: warning: world {w.name!r} has no collision-free path from start to goal for the "
+                  f"drone's {footprint:.3g} m footprint: its episodes can only time out or collide", file=sys.stderr)
+    if args.video is not None:
+        _check_video(worlds[0], *args.video_size)
     doc: dict[str, Any] = {"schema": SCHEMA, "meta": {**meta, "episodes_per_world": args.episodes, "seed": args.seed,
                                                      "env": dataclasses.asdict(env_cfg), "footprint_m": footprint},
                            "pilots": {}}
@@ -226,6 +350,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             core = NavCore(world, args.episodes, env_cfg=env_cfg, seed=args.seed)
             flights = fly(core, pilot, hold_steps=round(args.hold * core.drone_cfg.controller.velocity_hz))
             row = summarize(flights, world.name, footprint)
+            row["solvable"] = solvable[wi]  # a collision-free path exists for the footprint (checked before flying)
+            row["moving_cylinders"] = len(world.movers)
             # Minimum-time bound: shortest collision-free path for the footprint / Max_speed (Eq. 16).
             length = path_length_lower_bound(world.replace(start=flights.pos[0, 0].copy()), footprint)
             row["min_time_bound_s"] = None if length is None else length / env_cfg.speed_limit
@@ -266,8 +392,40 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     return doc
 
 
-if __name__ == "__main__":
+def _check_video(world: Any, width: int, height: int) -> None:
+    """Before flying: the view size fits the model's offscreen buffer and an offscreen GL context opens.
+    Raises UsageError naming ``--video-size`` or ``--video``."""
+    from drone_nav import gl
+    from drone_nav.usage import UsageError
+    from drone_nav.world.build import build_model
+
+    model = build_model(world).model  # the offscreen buffer is the airframe's (assets/iris.xml)
     try:
-        main()
+        gl.check_size(model, width, height)
+    except ValueError as err:
+        raise UsageError("--video-size", str(err)) from err
+    try:
+        gl.make_renderer(model, width, height).close()
+    except gl.RenderError as err:
+        raise UsageError("--video", str(err)) from err
+
+
+def cli(argv: Sequence[str] | None = None) -> None:
+    """``python -m drone_nav.eval``: :func:`main`, with bad input (option, world file, checkpoint, output path,
+    video size, OpenGL backend) reported as one line naming the flag instead of a traceback (exit status 2)."""
+    from drone_nav.config import ConfigError
+    from drone_nav.gl import RenderError
+    from drone_nav.rl.checkpoint import CheckpointError
+    from drone_nav.usage import UsageError, fail
+    from drone_nav.world.layout import WorldError
+
+    try:
+        main(argv)
     except KeyboardInterrupt:
         sys.exit(130)
+    except (UsageError, ConfigError, CheckpointError, WorldError, RenderError) as err:
+        fail("drone_nav.eval", err)
+
+
+if __name__ == "__main__":
+    cli()

@@ -11,7 +11,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from drone_nav import names
+from drone_nav import gl, names
 from drone_nav.config import DroneConfig
 from drone_nav.flights import Flights
 from drone_nav.world.build import build_model
@@ -23,13 +23,13 @@ def render_frames(flights: Flights, episode: int = 0, width: int = 640, height: 
     """Frames (H, len(cameras) * W, 3) uint8 of one recorded episode, one per control step (50 fps).
 
     The views are side by side: by default the chase camera and the top-down view. Shadows are off.
+    Raises ValueError for a size outside the offscreen buffer (:func:`drone_nav.gl.check_size`) and
+    :class:`drone_nav.gl.RenderError` when no OpenGL backend works.
     """
     world = flights.worlds[episode]
     model = build_model(world, drone_cfg, n_mover_slots=flights.mocap.shape[2]).model
-    model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
-    model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+    renderer = gl.make_renderer(model, width, height)
     data = mujoco.MjData(model)
-    renderer = mujoco.Renderer(model, height=height, width=width)
     n = int(flights.steps[episode]) + 1
     if max_frames is not None:
         n = min(n, max_frames)

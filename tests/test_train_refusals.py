@@ -54,7 +54,7 @@ def test_existing_run_dir_is_refused_and_left_untouched(tiny: Path, tmp_path: Pa
 def test_run_dir_that_is_a_file_is_refused_before_training(tiny: Path, tmp_path: Path) -> None:
     f = tmp_path / "afile"
     f.write_text("x")
-    with pytest.raises(UsageError, match="--run-dir: .*not a directory"):
+    with pytest.raises(UsageError, match=r"--run-dir: .*not a directory"):
         main(["--preset-file", str(tiny), "--run-dir", str(f), "--no-progress"])
     with pytest.raises(UsageError, match="--run-dir: cannot create"):
         main(["--preset-file", str(tiny), "--run-dir", str(f / "sub"), "--no-progress"])
@@ -86,7 +86,7 @@ def test_flags_that_a_resume_cannot_apply_are_refused(tiny: Path, tmp_path: Path
         with pytest.raises(UsageError, match=f"^{flag}: cannot change a resumed run"):
             main(["--resume", str(run), "--no-progress", *argv])
     assert load_checkpoint(run / "checkpoints" / "latest.pt")["iteration"] == 1  # untouched
-    with pytest.raises(UsageError, match="--resume: .* no checkpoints/latest.pt"):
+    with pytest.raises(UsageError, match=r"--resume: .* no checkpoints/latest\.pt"):
         main(["--resume", str(tmp_path / "nowhere"), "--no-progress"])
     # What a resume can change is accepted: --total-frames extends the budget.
     main(["--resume", str(run), "--no-progress", "--total-frames", "320"])

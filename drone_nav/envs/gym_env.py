@@ -12,7 +12,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from drone_nav import names, task
+from drone_nav import gl, names, task
 from drone_nav.config import DroneConfig
 from drone_nav.config.env import EnvConfig
 from drone_nav.envs.core import NavCore, WorldSource
@@ -90,9 +90,7 @@ class DroneNavEnv(gym.Env):
         model = self.core.wm.model
         if self._renderer is None:
             h, w = self._render_size
-            model.vis.global_.offwidth = max(model.vis.global_.offwidth, w)
-            model.vis.global_.offheight = max(model.vis.global_.offheight, h)
-            self._renderer = mujoco.Renderer(model, height=h, width=w)
+            self._renderer = gl.make_renderer(model, w, h)
             self._render_data = mujoco.MjData(model)
         self.core.sim.batch.get_data(0, self._render_data)
         mujoco.mj_kinematics(model, self._render_data)

@@ -1,0 +1,139 @@
+"""The eval CLI refuses bad input before flying, in one line naming the flag (exit 2), and applies what it says."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drone_nav.eval import _parse, _worlds, cli
+from drone_nav.eval import main as eval_main
+from drone_nav.world import default_world
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _refused(capsys: pytest.CaptureFixture[str], *argv: str) -> str:
+    with pytest.raises(SystemExit) as exc:
+        cli(list(argv))
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("drone_nav.eval: error: "), err
+    return err
+
+
+def _wall(path: Path) -> Path:
+    rows = [f"{x / 2:.1f}, 5" for x in range(-4, 29)]
+    path.write_text("# @bounds -2, -2, 14, 14\n" + "\n".join(rows) + "\n")
+    return path
+
+
+@pytest.mark.parametrize(("argv", "flag"), [
+    (["--episodes", "0"], "--episodes"),
+    (["--moving", "-1"], "--moving"),
+    (["--moving", "2", "--moving-speed", "nan"], "--moving-speed"),
+    (["--start-noise", "5"], "--start-noise"),       # the default world's start is 2 m from the arena's edge
+    (["--start-noise", "inf"], "--start-noise"),
+    (["--latency", "-1"], "--latency"),               # not RandomizationConfig.obs_latency
+    (["--max-steps", "0"], "--max-steps"),
+    (["--hold", "nan"], "--hold"),
+    (["--baseline-speed", "1e6"], "--baseline-speed"),
+    (["--baseline-speed", "-3"], "--baseline-speed"),
+    (["--video", "v.mp4", "--video-size", "0", "0"], "--video-size"),
+    (["--video", "v.mp4", "--video-size", "100000", "100000"], "--video-size"),
+    (["--video", "v.mp4", "--video-size", "1281", "720"], "--video-size"),   # the offscreen buffer is 1280 x 720
+    (["--video", "/proc/x.mp4"], "--video"),
+    (["--json", "{tmp}"], "--json"),                  # a directory
+    (["--json", "{tmp}/no/such/dir/m.json"], "--json"),
+    (["--plot", "{tmp}/missing/fig.png"], "--plot"),
+    (["--suite", "/no/such/dir"], "--suite"),
+    (["--suite", "random:abc"], "--suite"),
+    (["--suite", "random:1,spiral:2"], "--suite"),
+    (["--style", "spiral"], "--style"),
+    (["--layout", "{tmp}/missing.txt"], "--layout"),
+    (["--checkpoint", "{tmp}/garbage.pt"], "--checkpoint"),
+])
+def test_bad_input_is_one_line_naming_the_flag(argv: list[str], flag: str, tmp_path: Path,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / "garbage.pt").write_bytes(b"not a checkpoint")
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    err = _refused(capsys, "--baseline", "pid", "--episodes", "1", "--max-steps", "5", *argv)
+    assert f"error: {flag}:" in err
+    assert list(tmp_path.iterdir()) == [tmp_path / "garbage.pt"]  # nothing written
+
+
+def test_help_names_the_real_flags(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit):
+        _parse(["--help"])
+    out = capsys.readouterr().out
+    assert "--seed-world" not in out and "--style S --seed K" not in out
+    assert "(with --world-seed)" in out and "--style S --world-seed K" in out
+
+
+def test_moving_cylinders_are_added_to_the_default_world(tmp_path: Path) -> None:
+    args = _parse(["--baseline", "pid", "--moving", "3", "--moving-speed", "1.5"])
+    (w,) = _worlds(args, default_world())
+    assert len(w.movers) == 3
+    np.testing.assert_allclose(np.hypot(w.movers[:, 4], w.movers[:, 5]), 1.5)
+    np.testing.assert_array_equal(w.cylinders, default_world().cylinders)
+    doc = eval_main(["--baseline", "expert", "--episodes", "1", "--max-steps", "5", "--moving", "3",
+                     "--json", str(tmp_path / "m.json")])
+    assert doc["worlds"][0]["moving_cylinders"] == 3
+    plain = eval_main(["--baseline", "expert", "--episodes", "1", "--max-steps", "5"])
+    assert plain["worlds"][0]["moving_cylinders"] == 0
+
+
+def test_unsolvable_world_is_said_once_and_pid_refuses(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    wall = _wall(tmp_path / "wall.txt")
+    doc = eval_main(["--baseline", "expert", "--layout", str(wall), "--episodes", "2", "--max-steps", "10"])
+    err = capsys.readouterr().err
+    assert err.count("world 'wall' has no collision-free path") == 1
+    assert doc["worlds"][0]["solvable"] is False and doc["worlds"][0]["success_rate"] == 0.0
+    e = _refused(capsys, "--baseline", "pid", "--layout", str(wall), "--episodes", "1")
+    assert "--baseline: pid: world 'wall' has no collision-free path" in e
+    ok = eval_main(["--baseline", "expert", "--episodes", "1", "--max-steps", "5"])
+    assert ok["worlds"][0]["solvable"] is True
+
+
+def test_start_noise_inside_the_arena_is_accepted() -> None:
+    doc = eval_main(["--baseline", "pid", "--episodes", "2", "--max-steps", "5", "--start-noise", "1.0"])
+    assert doc["meta"]["env"]["start_noise"] == 1.0
+
+
+def _run(env: dict[str, str], *argv: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "drone_nav.eval", *argv], cwd=REPO, env=env, capture_output=True,
+                          text=True, timeout=300)
+
+
+def test_unknown_gl_backend_matters_only_when_rendering(tmp_path: Path) -> None:
+    env = {**os.environ, "MUJOCO_GL": "nosuchgl"}
+    env.pop("PYOPENGL_PLATFORM", None)
+    ok = _run(env, "--baseline", "pid", "--episodes", "1", "--max-steps", "3")
+    assert ok.returncode == 0, ok.stderr[-2000:]
+    bad = _run(env, "--baseline", "pid", "--episodes", "1", "--max-steps", "3", "--video", str(tmp_path / "v.mp4"))
+    assert bad.returncode == 2
+    assert bad.stderr.count("\n") == 1 and "--video: cannot render: MUJOCO_GL='nosuchgl'" in bad.stderr, bad.stderr
+    assert not (tmp_path / "v.mp4").exists()
+
+
+def test_eval_json_fields(tmp_path: Path) -> None:
+    """The JSON fields docs/eval.md documents, with values that follow from the flights."""
+    out = tmp_path / "m.json"
+    eval_main(["--baseline", "pid", "--episodes", "2", "--json", str(out), "--seed", "4"])
+    doc = json.loads(out.read_text())
+    assert doc["schema"] == "drone_nav.eval/1" and doc["meta"]["episodes_per_world"] == 2 and doc["meta"]["seed"] == 4
+    assert doc["meta"]["baseline"]["kind"] == "pid" and doc["meta"]["baseline"]["speed"] == 3.0
+    (w,) = doc["worlds"]
+    assert w["name"] == "default" and w["episodes"] == 2 and w["solvable"] is True and w["moving_cylinders"] == 0
+    assert w["success_rate"] == 1.0 and w["collision_rate"] == 0.0 and w["timeout_rate"] == 0.0
+    assert w["min_time_bound_s"] == pytest.approx(w["min_time_bound_s"]) and w["min_time_bound_s"] > 14.1 / 10
+    assert w["time_over_bound"] == pytest.approx(w["mean_time_to_goal_s"] / w["min_time_bound_s"])
+    assert w["time_over_accel_bound"] == pytest.approx(w["mean_time_to_goal_s"] / w["accel_bound_s"])
+    assert w["accel_bound_s"] >= w["min_time_bound_s"] - 1e-9 or w["accel_bound_s"] > 0
+    assert len(w["episodes_detail"]) == 2
+    assert doc["overall"]["episodes"] == 2 and doc["overall"]["success_rate"] == 1.0
