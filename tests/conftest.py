@@ -42,3 +42,18 @@ total_frames = {total_frames}
 eval_every = 1
 eval_episodes = {eval_episodes}
 """
+
+
+@pytest.fixture(scope="session")
+def offscreen_gl() -> None:
+    """Skip the test when this machine has no OpenGL backend for offscreen rendering at all (probed on an empty
+    model, outside the code under test); any error the project's own rendering raises then fails the test."""
+    import mujoco
+
+    from drone_nav import gl
+
+    try:
+        gl.make_renderer(mujoco.MjModel.from_xml_string("<mujoco><visual><global offwidth='64' offheight='64'/>"
+                                                       "</visual></mujoco>"), 8, 8).close()
+    except gl.RenderError as err:
+        pytest.skip(f"no offscreen GL on this machine: {err}")

@@ -7,7 +7,6 @@ import itertools
 import warnings
 
 import gymnasium as gym
-import mujoco
 import numpy as np
 import pytest
 import torch
@@ -105,7 +104,7 @@ def test_leaving_the_arena_terminates() -> None:
 
 
 def test_reward_term_signs() -> None:
-    cfg = EnvConfig(speed_limit=4.0)
+    cfg = EnvConfig(speed_limit=4.0, max_command_speed=10.0)
     core = NavCore(make_world([]), 1, env_cfg=cfg, seed=0)
     core.reset()
     _, _, terms, _ = core.step(np.array([[0.8, 0.0]]))  # 8 m/s command toward the goal, over the limit
@@ -274,13 +273,10 @@ def test_gym_and_torchrl_envs_agree() -> None:
 
 
 @pytest.mark.render
-def test_rgb_array_render() -> None:
+def test_rgb_array_render(offscreen_gl: None) -> None:
     env = DroneNavEnv(render_mode="rgb_array", width=160, height=120)
     env.reset(seed=0)
-    try:
-        frame = env.render()
-    except (mujoco.FatalError, RuntimeError, OSError) as e:  # no GL backend on this machine
-        pytest.skip(f"no offscreen GL: {e}")
+    frame = env.render()
     assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8 and frame.std() > 1.0
     env.close()
 

@@ -161,16 +161,11 @@ def test_exports_reproduce_the_actor(checkpoint: Path, tmp_path: Path) -> None:
 
 
 @pytest.mark.render
-def test_video_of_a_flight(tmp_path: Path) -> None:
-    import mujoco
-
+def test_video_of_a_flight(tmp_path: Path, offscreen_gl: None) -> None:
     from drone_nav.render import render_frames, write_video
 
     f = fly(NavCore(default_world(), 1, seed=0), BaselinePilot())
-    try:
-        frames = render_frames(f, 0, 96, 64, progress=False, max_frames=6)
-    except (mujoco.FatalError, RuntimeError, OSError) as e:
-        pytest.skip(f"no offscreen GL: {e}")
+    frames = render_frames(f, 0, 96, 64, progress=False, max_frames=6)
     assert len(frames) == 6 and frames[0].shape == (64, 192, 3)
     out = write_video(frames, tmp_path / "flight.mp4")
     assert out.stat().st_size > 1000 and not list(tmp_path.glob(".*tmp*"))

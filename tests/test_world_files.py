@@ -129,3 +129,17 @@ def test_save_is_atomic_on_failure(tmp_path: Path) -> None:
         save_world(w, tmp_path / "missing_dir" / "x.json")
     assert path.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.json"]
+
+
+@pytest.mark.parametrize("text", ["", "\n\n", "# only a comment\n   \n# @name empty_map\n"])
+def test_empty_text_file_is_an_empty_world_with_the_defaults(tmp_path: Path, text: str) -> None:
+    """Documented: a text file without cylinders is a valid world with no obstacles (default start, goal, bounds)."""
+    path = tmp_path / "empty.txt"
+    path.write_text(text)
+    w = load_world(path)
+    d = WorldConfig()
+    assert w.cylinders.shape == (0, 4) and not w.meshes and len(w.movers) == 0
+    np.testing.assert_array_equal(w.start, d.start)
+    np.testing.assert_array_equal(w.goal, d.goal)
+    np.testing.assert_array_equal(w.bounds, d.bounds)
+    assert w.name == ("empty_map" if "@name" in text else "empty")

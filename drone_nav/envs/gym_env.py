@@ -15,7 +15,7 @@ import numpy as np
 from drone_nav import gl, names, task
 from drone_nav.config import DroneConfig
 from drone_nav.config.env import EnvConfig
-from drone_nav.envs.core import NavCore, WorldSource
+from drone_nav.envs.core import ActionError, NavCore, WorldSource
 from drone_nav.world.generate import default_world
 from drone_nav.world.layout import World
 
@@ -35,10 +35,11 @@ class DroneNavEnv(gym.Env):
     """Fly from the start to the goal at constant height through the obstacles, fast, without touching.
 
     Action: (2,) in [-1, 1], the horizontal velocity command divided by ``max_command_speed``
-    (clipped; NaN/inf raise ``ActionError``). Observation: see :func:`drone_nav.task.observation`.
+    (clipped; another shape, NaN or inf raise ``ActionError``). Observation: see :func:`drone_nav.task.observation`.
     Reward: sum of the named terms of Eq. (15), each reported in ``info["reward/<term>"]``.
     ``info["outcome"]`` is one of ``drone_nav.task.OUTCOMES``; arrival, collision and leaving the
-    arena terminate, ``max_episode_steps`` truncates.
+    arena terminate, ``max_episode_steps`` truncates; after either, ``step`` raises gymnasium's
+    ``ResetNeeded`` until ``reset`` (no penalties keep accruing on a finished episode).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
@@ -58,6 +59,7 @@ class DroneNavEnv(gym.Env):
         self._camera = camera
         self._renderer: mujoco.Renderer | None = None
         self._render_data: mujoco.MjData | None = None
+        self._needs_reset = True
 
     @property
     def world(self) -> World:
@@ -70,17 +72,33 @@ class DroneNavEnv(gym.Env):
         if seed is not None:
             self.core.seed(seed)
         obs = self.core.reset(np.array([0]))
+        self._needs_reset = False
         return obs[0], {"world": self.world.name}
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
-        """One control period (0.02 s at the defaults)."""
-        obs, reward, terms, code = self.core.step(np.asarray(action, dtype=np.float64).reshape(1, -1))
+        """One control period (0.02 s at the defaults).
+
+        Raises:
+            gymnasium.error.ResetNeeded: before the first :meth:`reset`, or after an episode ended
+                (terminated or truncated) until the next one.
+            ActionError: ``action`` is not of shape (2,), or not finite.
+        """
+        if self._needs_reset:
+            raise gym.error.ResetNeeded("DroneNavEnv.step: the episode has ended (or none started); call reset() "
+                                        "before stepping again")
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (2,):
+            raise ActionError(f"action must have shape (2,) (the action space), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ActionError(f"action must be finite, got {a.tolist()}")
+        obs, reward, terms, code = self.core.step(a.reshape(1, 2))
         c = int(code[0])
         info: dict[str, Any] = {f"reward/{k}": float(v[0]) for k, v in terms.items()}
         info["outcome"] = task.OUTCOMES[c]
         info["is_success"] = c == task.ARRIVED
         terminated = c in (task.ARRIVED, task.COLLISION, task.OUT_OF_BOUNDS)
         truncated = c == task.TIMEOUT
+        self._needs_reset = terminated or truncated
         return obs[0], float(reward[0]), terminated, truncated, info
 
     def render(self) -> np.ndarray | None:

@@ -29,6 +29,12 @@ GOAL_BOX = 0.3
 MESH_RGBA = (0.55, 0.5, 0.45, 1.0)
 CYLINDER_RGBA = (0.35, 0.55, 0.35, 1.0)
 MOVER_RGBA = (0.75, 0.3, 0.25, 1.0)
+TOP_HEIGHT = 20.0
+"""Height of the orthographic top camera, m."""
+MAX_ORTHO_VIEW = 170.0
+"""Largest view height (m) of the orthographic top camera (MuJoCo requires fovy < 180)."""
+PERSPECTIVE_FOVY = 45.0
+"""Vertical field of view of the top camera over arenas too large for the orthographic one, degrees."""
 
 
 @dataclass(frozen=True)
@@ -79,6 +85,22 @@ def mover_positions(movers: np.ndarray, n_slots: int) -> np.ndarray:
     return pos
 
 
+def top_camera(world: World) -> tuple[list[float], float, int]:
+    """The top-down camera over the whole arena: ``(pos (3,) m, fovy, projection)``.
+
+    Orthographic (``fovy`` = the view height, m) while the arena fits MuJoCo's fovy limit (< 180); larger
+    arenas get a perspective camera (``fovy`` = PERSPECTIVE_FOVY degrees) high enough to see all of it, so any
+    arena size builds. Either way the view spans ``1.05 x`` the arena's larger side.
+    """
+    b = world.bounds
+    cx, cy = 0.5 * (b[0] + b[2]), 0.5 * (b[1] + b[3])
+    view = 1.05 * max(b[2] - b[0], b[3] - b[1])
+    if view < MAX_ORTHO_VIEW:
+        return [cx, cy, TOP_HEIGHT], view, int(mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC)
+    z = 0.5 * view / np.tan(np.radians(0.5 * PERSPECTIVE_FOVY))  # the floor's view spans `view` (> 200 m up)
+    return [cx, cy, z], PERSPECTIVE_FOVY, int(mujoco.mjtProjection.mjPROJ_PERSPECTIVE)
+
+
 def build_world_spec(world: World, cfg: DroneConfig | None = None, n_slots: int | None = None,
                      n_mover_slots: int | None = None) -> mujoco.MjSpec:
     """The airframe spec with the arena of ``world`` added (cylinder slots, mover slots, meshes, goal, cameras).
@@ -116,10 +138,8 @@ def build_world_spec(world: World, cfg: DroneConfig | None = None, n_slots: int 
                 size=[GOAL_BOX] * 3, rgba=[1.0, 0.85, 0.0, 0.8])
     wb.add_site(name=names.START_SITE, type=mujoco.mjtGeom.mjGEOM_CYLINDER,
                 pos=[world.start[0], world.start[1], 0.005], size=[0.3, 0.005, 0.0], rgba=[0.2, 0.4, 1.0, 0.8])
-    cx, cy = 0.5 * (b[0] + b[2]), 0.5 * (b[1] + b[3])
-    extent = max(b[2] - b[0], b[3] - b[1])
-    wb.add_camera(name=names.TOP_CAMERA, pos=[cx, cy, 20.0], fovy=1.05 * extent,
-                  proj=mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC)  # orthographic: fovy is the view height, m
+    pos, fovy, proj = top_camera(world)
+    wb.add_camera(name=names.TOP_CAMERA, pos=pos, fovy=fovy, proj=proj)
     spec.body(names.BODY).add_camera(name=names.CHASE_CAMERA, mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM,
                                      pos=[-3.0, -3.0, 2.5], xyaxes=[0.7071, -0.7071, 0, 0.35, 0.35, 0.87])
     return spec

@@ -13,7 +13,8 @@ ignored, except *directives*: comment lines of the form ``# @key value`` that ov
     # @radius    0.25                (m, cylinders given as "x, y")
 
 Anything not given comes from ``WorldConfig()`` defaults (start (0, 0, 1), goal (10, 10, 1), radius
-0.25 m, height 3 m, bounds (-2, -2, 14, 14)). Without a ``@bounds`` directive the bounds grow, if
+0.25 m, height 3 m, bounds (-2, -2, 14, 14)). A file without cylinder lines (even an empty file) is a
+valid world without obstacles, by design: an empty arena is a legitimate test world. Without a ``@bounds`` directive the bounds grow, if
 needed, to hold every cylinder plus a 1 m margin. ``save_world`` writes all directives, so a text
 file round-trips exactly (floats are written with ``repr``); it refuses worlds whose cylinders
 differ in height or that hold meshes (use JSON).
