@@ -55,6 +55,11 @@ def accel_time_bound(length: float, v_max: float, a_max: float) -> float:
     return float(v_max / a_max + (length - ramp) / v_max)
 
 
+def along(resp: StepResponse, heading: float) -> np.ndarray:
+    """Velocity (n,) m/s of a recorded flight along the horizontal direction ``heading`` (rad from world x)."""
+    return resp.vel[:, 0] * np.cos(heading) + resp.vel[:, 1] * np.sin(heading)
+
+
 def _crossing_time(t: np.ndarray, x: np.ndarray, level: float) -> float:
     """First time ``x`` reaches ``level`` (x increasing towards it), linearly interpolated; NaN if never."""
     above = np.nonzero(x >= level)[0]
@@ -129,21 +134,29 @@ def fly_step_response(
     z: float = 1.0,
     yaw: float = 0.0,
     model: mujoco.MjModel | None = None,
+    heading: float = 0.0,
+    v_start: float = 0.0,
 ) -> StepResponse:
-    """Hover at ``z`` m for ``hover_time`` s, then command ``v_target`` m/s along world x for ``duration`` s.
+    """Fly at ``v_start`` m/s (0: hover) at ``z`` m for ``hover_time`` s, then command ``v_target`` m/s for
+    ``duration`` s, both along the horizontal direction ``heading`` (rad from world x).
 
     The drone starts at rest at (0, 0, ``z``) with heading ``yaw`` (rad); altitude and heading setpoints
     stay at ``z`` and ``yaw``. ``model`` defaults to :func:`drone_nav.airframe.build_airframe_model`
     of ``cfg`` (default config if None) and must have been built from ``cfg``. Runs the native
-    controller (installs it). ``v_target = 0`` with ``hover_time = 0`` records a plain hover.
+    controller (installs it). ``v_target = 0`` with ``hover_time = 0`` records a plain hover; a braking
+    step is ``v_start`` > 0 (with a ``hover_time`` long enough to reach it), ``v_target = 0``. Use
+    :func:`along` for the velocity along ``heading``.
     """
     cfg = DroneConfig() if cfg is None else cfg
     model = build_airframe_model(cfg) if model is None else model
     sim = Simulation(model, cfg)
     sim.reset(pos=(0.0, 0.0, z), yaw=yaw)
     dt = cfg.sim.timestep
+    c, s = np.cos(heading), np.sin(heading)
+    if v_start:
+        sim.set_setpoint(v_start * c, v_start * s, z=z, yaw=yaw)
     sim.step(round(hover_time / dt))
-    sim.set_setpoint(v_target, 0.0, z=z, yaw=yaw)
+    sim.set_setpoint(v_target * c, v_target * s, z=z, yaw=yaw)
     t0 = sim.time
     n = round(duration / dt)
     t = np.empty(n)

@@ -269,6 +269,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
 
     from drone_nav.analysis import accel_time_bound
     from drone_nav.baseline import BaselinePilot
+    from drone_nav.config import DroneConfig
     from drone_nav.config.baseline import BaselineConfig
     from drone_nav.config.env import EnvConfig, RandomizationConfig
     from drone_nav.envs.core import NavCore
@@ -277,6 +278,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
 
     pilots: dict[str, Any] = {}
     env_cfg = EnvConfig()
+    drone_cfg = DroneConfig()
     fallback = default_world()
     meta: dict[str, Any] = {}
     if args.checkpoint is not None:
@@ -289,7 +291,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         except CheckpointError as err:
             raise CheckpointError(f"--checkpoint: {err}") from err
         pilots["policy"] = policy
-        env_cfg = policy.env_cfg
+        env_cfg = policy.env_cfg.for_evaluation()  # from the world's start, whatever training did
+        drone_cfg = policy.drone_cfg  # every pilot flies the drone the policy was trained on
         fallback = policy.world
         meta["checkpoint"] = str(args.checkpoint)
     if args.baseline is not None:
@@ -341,13 +344,14 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     if args.video is not None:
         _check_video(worlds[0], *args.video_size)
     doc: dict[str, Any] = {"schema": SCHEMA, "meta": {**meta, "episodes_per_world": args.episodes, "seed": args.seed,
-                                                     "env": dataclasses.asdict(env_cfg), "footprint_m": footprint},
+                                                     "env": dataclasses.asdict(env_cfg), "footprint_m": footprint,
+                                                     "controller": drone_cfg.controller.to_dict()},
                            "pilots": {}}
     first_flights: dict[str, Any] = {}
     for label, pilot in pilots.items():
         rows = []
         for wi, world in enumerate(worlds):
-            core = NavCore(world, args.episodes, env_cfg=env_cfg, seed=args.seed)
+            core = NavCore(world, args.episodes, env_cfg=env_cfg, drone_cfg=drone_cfg, seed=args.seed)
             flights = fly(core, pilot, hold_steps=round(args.hold * core.drone_cfg.controller.velocity_hz))
             row = summarize(flights, world.name, footprint)
             row["solvable"] = solvable[wi]  # a collision-free path exists for the footprint (checked before flying)

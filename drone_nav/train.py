@@ -29,7 +29,7 @@ from torchrl.data import Bounded
 from tqdm import tqdm
 
 from drone_nav import task
-from drone_nav.config import ConfigError, DroneConfig
+from drone_nav.config import ConfigError, ControllerConfig, DroneConfig
 from drone_nav.config.env import EnvConfig, RandomizationConfig, RewardConfig
 from drone_nav.config.expert import ExpertConfig, ImitationConfig
 from drone_nav.config.ppo import PPOConfig
@@ -111,7 +111,7 @@ def load_preset(path: Path) -> dict[str, Any]:
             raw = tomllib.load(f)
     except (OSError, tomllib.TOMLDecodeError) as err:
         raise ConfigError("preset", str(path), f"cannot read preset: {err}") from err
-    unknown = sorted(set(raw) - {"control_period", "ppo", "env", "world", "imitation", "description"})
+    unknown = sorted(set(raw) - {"control_period", "ppo", "env", "world", "imitation", "controller", "description"})
     if unknown:
         raise ConfigError("preset", str(path), f"unknown top-level keys {unknown}")
     period = 1.0 / DroneConfig().controller.velocity_hz
@@ -121,7 +121,9 @@ def load_preset(path: Path) -> dict[str, Any]:
     imitation = raw.get("imitation")
     if imitation is not None:
         imitation_configs(imitation)  # checked now, not after the set-up
-    return {"ppo": raw.get("ppo", {}), "env": raw.get("env", {}), "world": raw.get("world"), "imitation": imitation}
+    ControllerConfig.from_dict(raw.get("controller", {}))  # checked now: unknown keys, bad values
+    return {"ppo": raw.get("ppo", {}), "env": raw.get("env", {}), "world": raw.get("world"), "imitation": imitation,
+            "controller": raw.get("controller", {})}
 
 
 def imitation_configs(d: dict[str, Any]) -> tuple[ImitationConfig, ExpertConfig]:
@@ -274,7 +276,9 @@ def resolve_config(args: TrainArgs) -> dict[str, Any]:
     env_cfg = env_config_from_dict(env_d)
     out = {"preset": str(preset_path), "ppo": PPOConfig.from_dict(ppo_d).to_dict(),
            "env": json.loads(json.dumps(asdict(env_cfg))), "world_source": source,
-           "control_period": 1.0 / DroneConfig().controller.velocity_hz}
+           "control_period": 1.0 / DroneConfig().controller.velocity_hz,
+           # The low-level controller the policy flies on (a preset's [controller] table over the agile defaults).
+           "controller": ControllerConfig.from_dict(preset.get("controller", {})).to_dict()}
     if ppo_d["total_frames"] == 0 and (preset.get("imitation") is None or args.init_from is not None):
         raise ConfigError("PPOConfig", "total_frames", "0 (no PPO) only makes sense after DAgger: give a preset "
                           "with an [imitation] table (and no --init-from), or a budget of at least one batch")
@@ -380,7 +384,11 @@ def train(args: TrainArgs) -> dict[str, Any]:
     torch.manual_seed(cfg.seed)
     # Evaluation draws from the whole count range whatever the curriculum's state: the same worlds each time.
     judged = dataclasses.replace(world, levels=0) if isinstance(world, MixedWorlds) else world
-    eval_core = NavCore(judged, cfg.eval_episodes, env_cfg=env_cfg, nthread=cfg.env_threads, seed=cfg.eval_seed)
+    # A config without a controller table predates the agile envelope: its drone keeps the legacy limits.
+    drone_cfg = DroneConfig(controller=ControllerConfig.from_dict(config.get("controller")))
+    eval_core = NavCore(judged, cfg.eval_episodes, env_cfg=env_cfg.for_evaluation(), drone_cfg=drone_cfg,
+                        nthread=cfg.env_threads,
+                        seed=cfg.eval_seed)
     obs_dim = env_cfg.obs_dim
     actor = make_actor(cfg, obs_dim, Bounded(low=-1.0, high=1.0, shape=(cfg.num_envs, 2), dtype=torch.float32))
     critic = make_critic(cfg, obs_dim)
@@ -415,9 +423,9 @@ def train(args: TrainArgs) -> dict[str, Any]:
         opts = RayOptions(workers=args.ray_workers, address=args.ray_address,
                           cpus_per_worker=args.ray_cpus_per_worker, max_restarts=args.ray_max_restarts)
         collection: LocalCollection | RayCollection = RayCollection(config["world_source"], config["env"], cfg,
-                                                                    actor, opts)
+                                                                    actor, opts, config.get("controller"))
     else:
-        collection = LocalCollection(world, cfg, env_cfg, actor, start_iter)
+        collection = LocalCollection(world, cfg, env_cfg, actor, start_iter, drone_cfg)
     collection.set_obs_stats(stats)
     # Only now, with everything built and checked, does the run directory appear.
     (run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)

@@ -2,10 +2,26 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Any
 
 from drone_nav.config import base
+from drone_nav.config.airframe import AirframeConfig
+from drone_nav.config.envelope import Envelope, agile_envelope
+
+ATTITUDE_RESERVE = 0.1
+"""Default share of a rotor's maximum thrust always left to roll/pitch (``ControllerConfig.attitude_reserve``)."""
+GRAVITY = 9.81
+"""m/s^2, the default ``SimConfig.gravity`` (the envelope of the default airframe is derived under it)."""
+_IRIS = agile_envelope(AirframeConfig(), GRAVITY, ATTITUDE_RESERVE)
+
+LEGACY_ENVELOPE: dict[str, float] = {"max_acc_xy": 6.5, "max_tilt": math.radians(35.0), "kp_att_rp": 9.0,
+                                     "ki_vel_xy": 1.5, "max_rate_rp": math.radians(220.0)}
+"""The hand-set limits and attitude gain every run before the agile envelope used (issue 13). Presets measured
+under them pin them in a ``[controller]`` table; checkpoints that carry no controller config were trained with
+them, and are flown with them."""
 
 
 @dataclass(frozen=True)
@@ -27,12 +43,15 @@ class ControllerConfig:
     """Limit on the horizontal velocity setpoint's norm, m/s."""
     kp_vel_xy: float = 3.2
     """Horizontal velocity P gain: acceleration setpoint per velocity error, 1/s."""
-    ki_vel_xy: float = 1.5
-    """Horizontal velocity I gain, 1/s^2."""
-    max_acc_xy: float = 6.5
-    """Limit on the horizontal acceleration setpoint, m/s^2."""
-    max_tilt: float = math.radians(35.0)
-    """Maximum tilt (roll and pitch setpoints each), rad."""
+    ki_vel_xy: float = 0.8
+    """Horizontal velocity I gain, 1/s^2 (cancels rotor drag at cruise; 1.5 before, which overshot small
+    steps by 10-15 % under the agile envelope)."""
+    max_acc_xy: float = round(_IRIS.max_acc_xy, 2)
+    """Limit on the horizontal acceleration setpoint, m/s^2 (default: the iris's envelope, 9.28;
+    :mod:`drone_nav.config.envelope`)."""
+    max_tilt: float = round(_IRIS.max_tilt, 4)
+    """Maximum tilt (roll and pitch setpoints each; past it the mixer treats the drone as upset), rad
+    (default: the envelope's hold tilt + 5 deg, 48.4 deg)."""
     kp_z: float = 2.5
     """Altitude P gain: vertical velocity setpoint per altitude error, 1/s."""
     max_vz: float = 2.0
@@ -44,12 +63,14 @@ class ControllerConfig:
     max_acc_z: float = 4.0
     """Limit on the vertical acceleration setpoint, m/s^2."""
 
-    kp_att_rp: float = 9.0
-    """Roll/pitch attitude P gain: rate setpoint per attitude error, 1/s."""
+    kp_att_rp: float = 7.0
+    """Roll/pitch attitude P gain: rate setpoint per attitude error, 1/s (7 with the 120 deg/s rate limit: a
+    10 m/s step at the envelope's limits loses < 0.15 m of altitude, ``docs/controller.md``; 9 before)."""
     kp_att_yaw: float = 2.5
     """Yaw attitude P gain, 1/s."""
-    max_rate_rp: float = math.radians(220.0)
-    """Limit on roll/pitch rate setpoints, rad/s."""
+    max_rate_rp: float = math.radians(120.0)
+    """Limit on roll/pitch rate setpoints, rad/s (220 deg/s before: tilting to 43 deg that fast overshoots
+    the tilt and the collective saturates)."""
     max_rate_yaw: float = math.radians(60.0)
     """Limit on the yaw rate setpoint, rad/s."""
 
@@ -62,7 +83,7 @@ class ControllerConfig:
     max_rate_integral: float = 0.5
     """Clamp on each rate integrator, rad/s * s."""
 
-    attitude_reserve: float = 0.1
+    attitude_reserve: float = ATTITUDE_RESERVE
     """Share of a rotor's maximum thrust always left to roll/pitch when the collective saturates, 1."""
     default_altitude: float = 1.0
     """Altitude setpoint until one is commanded, m."""
@@ -85,3 +106,34 @@ class ControllerConfig:
         """Raise :class:`ConfigError` unless ``physics_hz`` is a multiple of every loop rate."""
         for f in ("rate_hz", "attitude_hz", "velocity_hz"):
             base.divides(self, f, getattr(self, f), physics_hz, "the physics rate 1/SimConfig.timestep")
+
+    @classmethod
+    def for_airframe(cls, airframe: AirframeConfig, gravity: float = GRAVITY, headroom: float = 0.95,
+                     tilt_margin: float = math.radians(5.0), **fields: Any) -> ControllerConfig:
+        """Defaults with ``max_acc_xy`` and ``max_tilt`` derived from ``airframe`` (:func:`agile_envelope`, with
+        this config's ``attitude_reserve``); ``fields`` override any field."""
+        reserve = fields.get("attitude_reserve", ATTITUDE_RESERVE)
+        env = agile_envelope(airframe, gravity, reserve, headroom, tilt_margin)
+        return cls(**{"max_acc_xy": env.max_acc_xy, "max_tilt": env.max_tilt, **fields})
+
+    def envelope(self, airframe: AirframeConfig, gravity: float = GRAVITY) -> Envelope:
+        """The envelope of ``airframe`` under this config's attitude reserve (default headroom and margin)."""
+        return agile_envelope(airframe, gravity, self.attitude_reserve)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any] | None) -> ControllerConfig:
+        """From a (partial) plain dict over the defaults (lists become tuples); ``None``: the
+        :data:`LEGACY_ENVELOPE` a config without a controller table was trained with. Raises
+        :class:`~drone_nav.config.base.ConfigError` on an unknown key."""
+        if d is None:
+            d = LEGACY_ENVELOPE
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise base.ConfigError(cls.__name__, unknown[0], f"unknown field (known: {sorted(known)})")
+        kw = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+        return cls(**kw)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-JSON form (tuples become lists)."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}

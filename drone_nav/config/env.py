@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 from drone_nav.config import base
 
 OBS_MODES = ("paper", "ranger")
+PROGRESS_DISTANCES = ("euclidean", "geodesic")
 
 
 @dataclass(frozen=True)
@@ -107,10 +109,12 @@ class RandomizationConfig:
 class EnvConfig:
     """Task settings shared by the gymnasium and TorchRL environments."""
 
-    max_command_speed: float = 10.0
-    """Action scale: an action of norm 1 per axis commands this horizontal speed per axis, m/s."""
-    speed_limit: float = 8.0
-    """Max_speed of Eq. (16): commanded speeds above it are penalised, m/s."""
+    max_command_speed: float = 12.0
+    """Action scale: an action of norm 1 per axis commands this horizontal speed per axis, m/s (10 before the
+    agile envelope)."""
+    speed_limit: float = 10.0
+    """Max_speed of Eq. (16): commanded speeds above it are penalised, m/s (the paper's drone reached 10 m/s in
+    simulation; 8 before the agile envelope)."""
     max_episode_steps: int = 400
     """Control steps per episode before truncation (Table 2: 400 = 8 s at 50 Hz)."""
     obs_mode: str = "paper"
@@ -135,6 +139,24 @@ class EnvConfig:
     speed at or below it, m/s, so the policy must stop at the goal instead of flying through it."""
     start_noise: float = 0.1
     """Uniform start perturbation per axis in xy, +-m (seeded)."""
+    progress_distance: str = "euclidean"
+    """Distance whose decrease the progress term rewards: 'euclidean' (the paper's Dis_t, straight to the
+    goal) or 'geodesic' (the shortest way through free space for the drone's footprint, as navigation
+    benchmarks use; no local optimum in front of a wall of cylinders; :mod:`drone_nav.envs.geodesic`).
+    A training signal only: the observation is unchanged."""
+    geodesic_margin: float = 0.6
+    """With 'geodesic' progress: within this distance of the footprint-inflated obstacles each metre of the
+    way counts up to 1 + ``geodesic_weight`` times, so the distance falls fastest along ways that keep clear
+    of the posts (the privileged expert's soft margin), m; 0: plain shortest-way distance."""
+    geodesic_weight: float = 3.0
+    """Extra weight of a metre next to an obstacle in the geodesic distance (see ``geodesic_margin``), 1."""
+    spread_starts: float = 0.0
+    """Share of training episodes that start at a random free point (at least ``spread_clearance`` m from
+    every obstacle) whose geodesic distance to the goal is at most the world start's, instead of at the
+    world's start: the policy meets the states past every gap early (a start-state curriculum by
+    coverage). Evaluation always starts at the world's start (:meth:`for_evaluation`)."""
+    spread_clearance: float = 0.3
+    """Clearance of spread-out starts beyond the drone's footprint, m."""
     altitude: float | None = None
     """Flight altitude setpoint, m (None: the world's start height)."""
     min_altitude: float = 0.15
@@ -154,7 +176,10 @@ class EnvConfig:
 
     def __post_init__(self) -> None:
         base.positive(self, "max_command_speed", "speed_limit", "ray_range", "max_altitude")
-        base.non_negative(self, "start_noise", "min_altitude", "ray_inflate")
+        base.non_negative(self, "start_noise", "min_altitude", "ray_inflate", "spread_clearance",
+                            "geodesic_margin", "geodesic_weight")
+        base.one_of(self, "progress_distance", PROGRESS_DISTANCES)
+        base.in_range(self, "spread_starts", 0.0, 1.0)
         base.positive_int(self, "max_episode_steps", "n_rays", "history_stride")
         base.one_of(self, "obs_mode", OBS_MODES)
         if not (isinstance(self.ray_history, int) and self.ray_history >= 0):
@@ -169,6 +194,15 @@ class EnvConfig:
             for zone in getattr(self, f):
                 if len(zone) != 3 or zone[2] <= 0:
                     raise base.ConfigError(self, f, f"zones are (x, y, radius>0), got {zone!r}")
+
+    def for_evaluation(self) -> EnvConfig:
+        """The same task as evaluation flies it: every episode from the world's start."""
+        return dataclasses.replace(self, spread_starts=0.0)
+
+    @property
+    def uses_geodesic(self) -> bool:
+        """Whether the env needs the geodesic distance field of its worlds."""
+        return self.progress_distance == "geodesic" or self.spread_starts > 0
 
     @property
     def obs_dim(self) -> int:

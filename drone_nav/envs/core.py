@@ -21,6 +21,7 @@ from drone_nav import names, task
 from drone_nav.config import DroneConfig
 from drone_nav.config.env import EnvConfig
 from drone_nav.config.world import WorldConfig
+from drone_nav.envs.geodesic import FieldStack, GeodesicField
 from drone_nav.sim import BatchSimulation
 from drone_nav.world.build import build_model, cylinder_geometry, mover_positions
 from drone_nav.world.generate import generate
@@ -280,6 +281,37 @@ class NavCore:
         self._rays_xy = np.ascontiguousarray(self._rays[:, :2])  # for the analytic rays
         self._ray_groups = np.zeros(mujoco.mjNGROUP, dtype=np.uint8)
         self._ray_groups[names.OBSTACLE_GROUP] = 1
+        # Geodesic distance fields (progress_distance = 'geodesic', spread_starts): one per world, cached.
+        self._geo_cache: dict[int, tuple[World, GeodesicField, np.ndarray]] = {}
+        self._geo: FieldStack | None = None
+        if self.env_cfg.uses_geodesic:
+            geo, _ = self._geodesic(first)
+            self._geo = FieldStack([geo] * nsim)
+
+    def _geodesic(self, world: World) -> tuple[GeodesicField, np.ndarray]:
+        """The world's geodesic field and the cells a spread-out start may use (cached by identity)."""
+        hit = self._geo_cache.get(id(world))
+        if hit is not None and hit[0] is world:
+            return hit[1], hit[2]
+        cfg = self.env_cfg
+        geo = GeodesicField(world, self.drone_cfg.airframe.footprint_radius, soft_margin=cfg.geodesic_margin,
+                            soft_weight=cfg.geodesic_weight)
+        d_start = float(geo(world.start[None, :2])[0])
+        cells = (geo.start_cells(cfg.spread_clearance, d_start, world.goal_radius + 0.5) if cfg.spread_starts > 0
+                 else np.zeros((0, 2)))
+        if len(self._geo_cache) >= 256:
+            self._geo_cache.pop(next(iter(self._geo_cache)))
+        self._geo_cache[id(world)] = (world, geo, cells)
+        return geo, cells
+
+    def goal_distance(self, pos: np.ndarray, ids: np.ndarray | None = None) -> np.ndarray:
+        """(M,) m from positions ``pos`` (M, >=2) of environments ``ids`` (M,; default all) to their goals:
+        straight, or through free space (``EnvConfig.progress_distance``): the Dis_t of the progress term."""
+        ids = np.arange(self.nsim) if ids is None else ids
+        if self.env_cfg.progress_distance == "geodesic":
+            assert self._geo is not None
+            return self._geo.lookup(ids, pos[:, :2])
+        return np.linalg.norm(self.goal[ids, :2] - pos[:, :2], axis=1)
 
     def seed(self, seed: int) -> None:
         """Re-seed every environment's generator: env i uses ``SeedSequence(seed).spawn(N)[i]``; the sensor
@@ -384,6 +416,14 @@ class NavCore:
             w = self.worlds[i]
             noise = rng.uniform(-cfg.start_noise, cfg.start_noise, 2) if cfg.start_noise > 0 else np.zeros(2)
             starts[j] = w.start + np.array([noise[0], noise[1], 0.0])
+            if self._geo is not None:
+                geo, cells = self._geodesic(w)
+                if self.source.dynamic:
+                    self._geo.set(int(i), geo)
+                if cfg.spread_starts > 0 and len(cells) and rng.random() < cfg.spread_starts:
+                    cell = cells[int(rng.integers(len(cells)))]
+                    res = geo.resolution
+                    starts[j, :2] = cell + rng.uniform(-0.5 * res, 0.5 * res, 2)
             if cfg.altitude is not None:
                 starts[j, 2] = cfg.altitude
         if self.perturb is not None:
@@ -396,7 +436,7 @@ class NavCore:
         self.steps[idx] = 0
         self.u_prev[idx] = 0.0
         self.episode_return[idx] = 0.0
-        self.dist_prev[idx] = np.linalg.norm(self.goal[idx, :2] - starts[:, :2], axis=1)
+        self.dist_prev[idx] = self.goal_distance(starts, idx)
         fresh = np.zeros(self.nsim, dtype=bool)
         fresh[idx] = True
         return self._policy_obs(fresh)
@@ -490,7 +530,7 @@ class NavCore:
                             self.sim.vel)
         ended = code != task.RUNNING
         self._ended[ended] = code[ended]
-        dist = np.linalg.norm(self.goal[:, :2] - pos[:, :2], axis=1)
+        dist = self.goal_distance(pos)
         u = np.linalg.norm(cmd, axis=1)
         clear = self.clearance() if self.env_cfg.reward.proximity > 0 else None
         raw = task.reward_terms(self.env_cfg, self.dist_prev, dist, u, self.u_prev, pos[:, :2], code, clear)

@@ -24,7 +24,7 @@ from tensordict import TensorDictBase
 from torch import nn
 from torchrl.envs import Compose, RewardSum, TransformedEnv
 
-from drone_nav.config import ConfigError
+from drone_nav.config import ConfigError, ControllerConfig, DroneConfig
 from drone_nav.config.env import EnvConfig
 from drone_nav.config.ppo import PPOConfig
 from drone_nav.envs.core import WorldSource
@@ -36,8 +36,8 @@ class LocalCollection:
     """The single-process collector of :func:`drone_nav.rl.ppo.make_collector` behind the common interface."""
 
     def __init__(self, world: World | WorldSource, cfg: PPOConfig, env_cfg: EnvConfig,
-                 actor: nn.Module, start_iter: int) -> None:
-        self.env = ppo.make_env(world, cfg.num_envs, env_cfg, cfg.seed, cfg.env_threads)
+                 actor: nn.Module, start_iter: int, drone_cfg: DroneConfig | None = None) -> None:
+        self.env = ppo.make_env(world, cfg.num_envs, env_cfg, cfg.seed, cfg.env_threads, drone_cfg)
         self.seeder = ppo.IterationSeeder(self.env, cfg.seed, start_iter)
         self.collector = ppo.make_collector(self.env, actor, cfg, self.seeder)
         self._batches = iter(self.collector)
@@ -116,6 +116,8 @@ class WorkerEnv:
     seed: int
     worker: int
     nthread: int = 0
+    controller: dict[str, Any] | None = None
+    """The run's ``ControllerConfig`` as a dict (None: the legacy envelope, see ``ControllerConfig.from_dict``)."""
 
     def __call__(self) -> TransformedEnv:
         from drone_nav.envs.torchrl_env import DroneNavBatchEnv
@@ -124,8 +126,10 @@ class WorkerEnv:
         torch.set_num_threads(1)
         torch.manual_seed(ppo.iteration_seed(self.seed, self.worker, 101))
         env_cfg = env_config_from_dict(self.env)
+        drone_cfg = DroneConfig(controller=ControllerConfig.from_dict(self.controller))
         base = DroneNavBatchEnv(make_world(self.world_source), num_envs=self.num_envs, env_cfg=env_cfg,
-                                nthread=self.nthread, seed=ppo.iteration_seed(self.seed, self.worker, 100))
+                                drone_cfg=drone_cfg, nthread=self.nthread,
+                                seed=ppo.iteration_seed(self.seed, self.worker, 100))
         return TransformedEnv(base, Compose(RewardSum()))
 
 
@@ -194,13 +198,13 @@ class RayCollection:
     """
 
     def __init__(self, world_source: dict[str, Any], env: dict[str, Any], cfg: PPOConfig, actor: nn.Module,
-                 opts: RayOptions) -> None:
+                 opts: RayOptions, controller: dict[str, Any] | None = None) -> None:
         self.ray = import_ray()
         if cfg.num_envs % opts.workers:
             raise ConfigError("RayOptions", "workers", f"{opts.workers} workers cannot split num_envs = "
                               f"{cfg.num_envs} evenly")
         self.cfg, self.opts = cfg, opts
-        self.world_source, self.env_dict = world_source, env
+        self.world_source, self.env_dict, self.controller = world_source, env, controller
         from drone_nav.train import env_config_from_dict
 
         self.policy = WorkerPolicy(actor, env_config_from_dict(env).obs_dim)
@@ -235,7 +239,7 @@ class RayCollection:
         w, cfg = self.opts.workers, self.cfg
         nthread = self.opts.cpus_per_worker if self.opts.cpus_per_worker > 1 else 0
         envs = [WorkerEnv(self.world_source, self.env_dict, cfg.num_envs // w, cfg.seed + 1000 * self.restarts, i,
-                          nthread) for i in range(w)]
+                          nthread, self.controller) for i in range(w)]
         kwargs = [{"reset_at_each_iter": True, "trust_policy": True, "auto_register_policy_transforms": False,
                    "pre_collect_hook": _clock_start, "post_collect_hook": _clock_stop} for _ in range(w)]
         remote = {"num_cpus": self.opts.cpus_per_worker, "num_gpus": None, "memory": None}

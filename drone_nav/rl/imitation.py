@@ -21,7 +21,7 @@ import torch
 from tqdm.auto import tqdm
 
 from drone_nav import task
-from drone_nav.config import ConfigError
+from drone_nav.config import ConfigError, DroneConfig
 from drone_nav.config.env import EnvConfig
 from drone_nav.config.expert import ExpertConfig, ImitationConfig
 from drone_nav.config.ppo import PPOConfig
@@ -47,7 +47,7 @@ def _mean_net(actor: torch.nn.Module) -> torch.nn.Module:
 
 def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, icfg: ImitationConfig,
            expert_cfg: ExpertConfig, actor: torch.nn.Module, stats: RunningStats | None, *,
-           eval_core: NavCore | None = None, progress: bool = True,
+           eval_core: NavCore | None = None, progress: bool = True, drone_cfg: DroneConfig | None = None,
            on_round: Callable[[dict[str, float]], None] | None = None) -> DaggerLog:
     """Train ``actor`` (in place) by DAgger; ``stats`` (if given) is filled from round 0's observations
     and then kept fixed. ``on_round`` gets each round's figures (frames, time, losses, success)."""
@@ -56,7 +56,10 @@ def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, i
     n = ppo_cfg.num_envs
     icfg.check_round(n)
     seed = ppo_cfg.seed
-    core = NavCore(world, n, env_cfg=env_cfg, nthread=ppo_cfg.env_threads, seed=iteration_seed(seed, 0, 7))
+    if drone_cfg is None and eval_core is not None:  # fly the drone the evaluation flies
+        drone_cfg = eval_core.drone_cfg
+    core = NavCore(world, n, env_cfg=env_cfg, drone_cfg=drone_cfg, nthread=ppo_cfg.env_threads,
+                   seed=iteration_seed(seed, 0, 7))
     expert = ExpertPilot(expert_cfg)
     rng = np.random.default_rng(iteration_seed(seed, 0, 8))
     gen = torch.Generator().manual_seed(iteration_seed(seed, 0, 9))

@@ -20,6 +20,7 @@ from torch import nn
 from torchrl.data import Bounded
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from drone_nav.config import ControllerConfig, DroneConfig
 from drone_nav.config.env import EnvConfig
 from drone_nav.config.ppo import PPOConfig
 from drone_nav.rl.checkpoint import load_checkpoint, world_from_description
@@ -55,13 +56,16 @@ class PolicyPilot:
     """
 
     def __init__(self, actor: nn.Module, loc: torch.Tensor, scale: torch.Tensor, env_cfg: EnvConfig,
-                 ppo_cfg: PPOConfig, world: World | None = None, source: str = "<memory>") -> None:
+                 ppo_cfg: PPOConfig, world: World | None = None, source: str = "<memory>",
+                 drone_cfg: DroneConfig | None = None) -> None:
         self.actor = actor
         self.loc, self.scale = loc.float(), scale.float()
         self.env_cfg = env_cfg
         self.ppo_cfg = ppo_cfg
         self.world = world
         self.source = source
+        self.drone_cfg = DroneConfig() if drone_cfg is None else drone_cfg
+        """The drone (controller envelope) the policy was trained on: fly it on that one."""
 
     @classmethod
     def from_state(cls, state: dict[str, Any], source: str = "<memory>") -> PolicyPilot:
@@ -82,7 +86,8 @@ class PolicyPilot:
             loc, scale = stats.loc_scale()
         else:
             loc, scale = torch.zeros(d), torch.ones(d)
-        return cls(actor, loc, scale, env_cfg, ppo_cfg, world_from_description(state["world"]), source)
+        drone_cfg = DroneConfig(controller=ControllerConfig.from_dict(config.get("controller")))
+        return cls(actor, loc, scale, env_cfg, ppo_cfg, world_from_description(state["world"]), source, drone_cfg)
 
     @classmethod
     def from_checkpoint(cls, path: str | os.PathLike[str]) -> PolicyPilot:

@@ -18,6 +18,7 @@ from torchrl.modules import ProbabilisticActor, ValueOperator
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
+from drone_nav.config import DroneConfig
 from drone_nav.config.env import EnvConfig
 from drone_nav.config.ppo import PPOConfig
 from drone_nav.envs.core import WorldSource
@@ -86,12 +87,12 @@ def set_obs_norm(env: EnvBase, stats: RunningStats | None) -> None:
 
 
 def make_env(world: World | WorldSource, num_envs: int, env_cfg: EnvConfig, seed: int,
-             nthread: int = 0) -> TransformedEnv:
+             nthread: int = 0, drone_cfg: DroneConfig | None = None) -> TransformedEnv:
     """The batched env with ObservationNorm (identity until :func:`set_obs_norm`) and RewardSum.
 
     Keys added: "observation" standardised in place, ("next", "episode_reward") (N, 1) running return.
     """
-    base = DroneNavBatchEnv(world, num_envs=num_envs, env_cfg=env_cfg, nthread=nthread, seed=seed)
+    base = DroneNavBatchEnv(world, num_envs=num_envs, env_cfg=env_cfg, drone_cfg=drone_cfg, nthread=nthread, seed=seed)
     d = env_cfg.obs_dim
     norm = ObservationNorm(loc=torch.zeros(d), scale=torch.ones(d), in_keys=["observation"], standard_normal=True)
     return TransformedEnv(base, Compose(norm, RewardSum()))
