@@ -9,9 +9,23 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 if os.environ["MUJOCO_GL"] in ("egl", "osmesa"):  # PyOpenGL must use the same platform (glfw: leave unset)
     os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
+import tempfile
 from collections.abc import Iterator
 
 import pytest
+
+try:  # hypothesis keeps its working files out of the checkout
+    from hypothesis.configuration import set_hypothesis_home_dir
+
+    from hypothesis import settings
+
+    set_hypothesis_home_dir(os.path.join(tempfile.gettempdir(), "drone_nav_hypothesis"))
+    # Examples per property: 300 by default; eval/mutation.py asks for fewer (each mutant reruns the properties).
+    settings.register_profile("default", max_examples=300, deadline=None, database=None)
+    settings.register_profile("mutation", max_examples=60, deadline=None, database=None)
+    settings.load_profile(os.environ.get("DRONE_NAV_HYPOTHESIS", "default"))
+except ImportError:  # pragma: no cover
+    pass
 
 
 @pytest.fixture

@@ -120,15 +120,26 @@ def test_invalid_json_and_missing_and_suffix(tmp_path: Path) -> None:
         load_world(tmp_path / "w.yaml")
 
 
-def test_save_is_atomic_on_failure(tmp_path: Path) -> None:
+def test_save_is_atomic_on_failure(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A save that fails after the new bytes went to disk (here: fsync) leaves the old file whole and no temp."""
     path = tmp_path / "keep.json"
     save_world(_world(), path)
     before = path.read_bytes()
-    w = _world().replace(meshes=())
-    with pytest.raises(WorldFileError):
-        save_world(w, tmp_path / "missing_dir" / "x.json")
+    other = _world().replace(name="other")
+
+    def broken_fsync(fd: int) -> None:
+        raise OSError(5, "Input/output error")
+
+    monkeypatch.setattr("os.fsync", broken_fsync)
+    with pytest.raises(WorldFileError, match=r"keep\.json: cannot write .*Input/output error"):
+        save_world(other, path)
     assert path.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.json"]
+    monkeypatch.undo()
+    save_world(other, path)
+    assert load_world(path).name == "other"
+    with pytest.raises(WorldFileError, match="cannot write"):
+        save_world(other, tmp_path / "missing_dir" / "x.json")
 
 
 @pytest.mark.parametrize("text", ["", "\n\n", "# only a comment\n   \n# @name empty_map\n"])
@@ -143,3 +154,168 @@ def test_empty_text_file_is_an_empty_world_with_the_defaults(tmp_path: Path, tex
     np.testing.assert_array_equal(w.goal, d.goal)
     np.testing.assert_array_equal(w.bounds, d.bounds)
     assert w.name == ("empty_map" if "@name" in text else "empty")
+
+
+def test_text_directives_set_every_field(tmp_path: Path) -> None:
+    path = tmp_path / "d.txt"
+    path.write_text("# @name   my map  \n# @bounds -5, -4, 20, 21\n# @start 1, 2, 1.5\n# @goal 15, 16, 2.5\n"
+                    "#@goal_radius 0.75\n# @height 2.25\n# @radius 0.4\n7, 8\n9, 10, 0.6  # own radius\n")
+    w = load_world(path)
+    assert w.name == "my map"
+    np.testing.assert_array_equal(w.bounds, [-5, -4, 20, 21])
+    np.testing.assert_array_equal(w.start, [1, 2, 1.5])
+    np.testing.assert_array_equal(w.goal, [15, 16, 2.5])
+    assert w.goal_radius == 0.75
+    np.testing.assert_array_equal(w.cylinders, [[7, 8, 0.4, 2.25], [9, 10, 0.6, 2.25]])
+
+
+def test_text_round_trip_with_every_directive_non_default(tmp_path: Path) -> None:
+    w = World(name="odd name 7", bounds=np.array([-3.5, -1.25, 17.0, 19.5]), start=np.array([0.5, 1.5, 1.25]),
+              goal=np.array([13.0, 12.5, 0.8]), goal_radius=0.3,
+              cylinders=np.array([[4.0, 5.0, 0.3, 1.7], [8.125, 2.0, 0.55, 1.7], [1e-3, 9.0, 0.2, 1.7]]))
+    path = tmp_path / "w.txt"
+    save_world(w, path)
+    back = load_world(path)
+    assert back == w and back.name == w.name and back.goal_radius == w.goal_radius
+    for f in ("bounds", "start", "goal", "cylinders"):
+        np.testing.assert_array_equal(getattr(back, f), getattr(w, f))
+    text = path.read_text()
+    for key in ("@name", "@bounds", "@start", "@goal", "@goal_radius", "@height"):
+        assert f"# {key} " in text
+
+
+def test_bounds_grow_around_cylinders_on_every_side(tmp_path: Path) -> None:
+    path = tmp_path / "g.txt"
+    path.write_text("-6, 5, 0.5\n5, -7\n20, 5\n5, 18, 0.3\n")
+    w = load_world(path)
+    r = WorldConfig().radius
+    np.testing.assert_allclose(w.bounds, [-6 - 0.5 - 1.0, -7 - r - 1.0, 20 + r + 1.0, 18 + 0.3 + 1.0])
+    path.write_text("5, 5\n")  # well inside: the default bounds stay
+    np.testing.assert_array_equal(load_world(path).bounds, WorldConfig().bounds)
+
+
+@pytest.mark.parametrize(("text", "pattern"), [
+    ("# @bounds 1, 2, 3\n", r"d\.txt:1: @bounds: expected 4 comma-separated numbers, got '1, 2, 3'"),
+    ("\n# @start 0, 0\n", r"d\.txt:2: @start: expected 3 comma-separated numbers"),
+    ("# @goal 1, 2, x\n", r"d\.txt:1: @goal: expected 3 comma-separated numbers, got '1, 2, x'"),
+    ("# @goal 10, inf, 1\n", r"d\.txt:1: @goal: numbers must be finite, got '10, inf, 1'"),
+    ("# @goal_radius 0\n", r"d\.txt:1: @goal_radius must be > 0, got 0\.0"),
+    ("# @height -1\n", r"d\.txt:1: @height must be > 0, got -1\.0"),
+    ("# @radius 0\n5, 5\n", r"d\.txt:1: @radius must be > 0, got 0\.0"),
+    ("# @radius 1, 2\n", r"d\.txt:1: @radius: expected 1 comma-separated numbers"),
+    ("# @name x\n# @Start 0, 0, 1\n", r"d\.txt:2: unknown directive '@Start' \(known: @name, @bounds"),
+    ("5, 5, -0.2\n", r"d\.txt:1: radius must be > 0, got -0\.2"),
+    ("5, 5, 0.2, 7\n", r"d\.txt:1: expected 'x,y' or 'x,y,radius', got '5, 5, 0\.2, 7'"),
+    ("5\n", r"d\.txt:1: expected 'x,y' or 'x,y,radius', got '5'"),
+    ("5, inf\n", r"d\.txt:1: values must be finite, got '5, inf'"),
+    ("# @bounds -2, -2, 14, 14\n5, 5\n\n15, 5\n", r"d\.txt:4: cylinder at \(15\.0, 5\.0\) lies outside @bounds"),
+    ("# @bounds -2, -2, 14, 14\n5, -3\n", r"d\.txt:2: cylinder at \(5\.0, -3\.0\) lies outside @bounds"),
+    ("# @start 3, 3, 1\n3.3, 3.3\n", r"d\.txt:2: cylinder at \(3\.3, 3\.3\) radius 0\.25 covers the start"),
+    ("# @goal 4, 4, 1\n4.3, 4.2, 0.1\n", r"d\.txt:2: .* covers the goal \(4\.0, 4\.0\)"),
+    ("\n# @bounds -1, -1, 5, 5\n", r"d\.txt:2: goal .*outside bounds"),  # the default goal (10, 10) lies outside
+])
+def test_text_errors_name_file_and_line(tmp_path: Path, text: str, pattern: str) -> None:
+    path = tmp_path / "d.txt"
+    path.write_text(text)
+    with pytest.raises(WorldFileError, match=pattern):
+        load_world(path)
+
+
+def test_clearance_around_start_and_goal_is_the_drone_radius(tmp_path: Path) -> None:
+    path = tmp_path / "c.txt"
+    r = WorldConfig().radius
+    gap = WorldConfig().drone_radius
+    path.write_text(f"{r + gap + 1e-6}, 0\n")  # surface just beyond the drone radius from the start: fine
+    load_world(path)
+    path.write_text(f"{r + gap - 1e-6}, 0\n")
+    with pytest.raises(WorldFileError, match="covers the start"):
+        load_world(path)
+    load_world(path, clearance=0.1)  # a smaller clearance allows it
+    path.write_text(f"{10 + r + gap - 1e-6}, 10\n")
+    with pytest.raises(WorldFileError, match="covers the goal"):
+        load_world(path)
+
+
+def test_utf8_and_unreadable_files(tmp_path: Path) -> None:
+    path = tmp_path / "b.txt"
+    path.write_bytes(b"\xff\xfe5, 5\n")
+    with pytest.raises(WorldFileError, match=r"b\.txt: not a UTF-8 text file"):
+        load_world(path)
+    path = tmp_path / "b.json"
+    path.write_bytes(b"\xff\xfe{}")
+    with pytest.raises(WorldFileError, match=r"b\.json: not a UTF-8 text file"):
+        load_world(path)
+    (tmp_path / "dir.txt").mkdir()
+    with pytest.raises(WorldFileError, match="no such file"):
+        load_world(tmp_path / "dir.txt")
+    with pytest.raises(WorldFileError, match=r"unknown world file suffix '\.yaml' \(use \.txt, \.csv, \.json\)"):
+        save_world(_world(), tmp_path / "w.yaml")
+    assert load_world(_saved(tmp_path / "UPPER.TXT")).name == "rt"  # suffixes are case-insensitive
+
+
+def _saved(path: Path) -> Path:
+    save_world(_world(), path)
+    return path
+
+
+def test_text_save_refuses_what_text_cannot_hold(tmp_path: Path) -> None:
+    w = _world()
+    with pytest.raises(WorldFileError, match=r"t\.txt: .*moving obstacles"):
+        save_world(w.replace(movers=np.array([[5.0, 5.0, 0.3, 2.0, 1.0, 0.0]])), tmp_path / "t.txt")
+    with pytest.raises(WorldFileError, match=r"t\.txt: world name 'a\\nb' cannot contain a newline"):
+        save_world(w.replace(name="a\nb"), tmp_path / "t.txt")
+    empty = w.with_cylinders(np.zeros((0, 4)))
+    save_world(empty, tmp_path / "e.txt")
+    assert load_world(tmp_path / "e.txt") == empty
+    assert f"# @height {WorldConfig().height!r}" in (tmp_path / "e.txt").read_text()
+    assert not list(tmp_path.glob(".*"))
+
+
+def test_json_movers_meshes_and_defaults(tmp_path: Path) -> None:
+    d = WorldConfig()
+    path = tmp_path / "m.json"
+    path.write_text(json.dumps(_doc(cylinders=[{"x": 5.0, "y": 5.0}], movers=[{"x": 3, "y": 7, "vx": 1, "vy": -0.5}])))
+    w = load_world(path)
+    np.testing.assert_array_equal(w.cylinders, [[5, 5, d.radius, d.height]])
+    np.testing.assert_array_equal(w.movers, [[3, 7, d.radius, d.height, 1, -0.5]])
+    np.testing.assert_array_equal(w.bounds, d.bounds)
+    np.testing.assert_array_equal(w.start, d.start)
+    np.testing.assert_array_equal(w.goal, d.goal)
+    assert w.goal_radius == d.goal_radius and w.name == "j"
+    doc = _doc()
+    del doc["name"]
+    path.write_text(json.dumps(doc))
+    assert load_world(path).name == "m"  # the file stem
+    save_world(w, tmp_path / "back.json")
+    assert load_world(tmp_path / "back.json") == w
+
+
+@pytest.mark.parametrize(
+    ("doc", "pattern"),
+    [
+        ([], r"must be an object, got list"),
+        (_doc(version=True), r"version: unsupported version True"),
+        (_doc(name=3), r"name: must be a string, got 3"),
+        (_doc(goal_radius=0), r"goal_radius: must be a number > 0, got 0"),
+        (_doc(bounds=[0, 0, 1]), r"bounds: must be a list of 4 numbers"),
+        (_doc(start=[0, True, 1]), r"start\[1\]: must be a finite number, got True"),
+        (_doc(cylinders={"x": 1}), r"cylinders: must be a list, got dict"),
+        (_doc(cylinders=[[5, 5]]), r"cylinders\[0\]: must be an object, got list"),
+        (_doc(cylinders=[{"x": 5.0, "y": 5.0, "height": 0}]), r"cylinders\[0\]\.height: must be a number > 0"),
+        (_doc(meshes={}), r"meshes: must be a list, got dict"),
+        (_doc(meshes=[{"name": "m", "vertices": [[0, 0, 0]], "faces": []}]), r"meshes\[0\]: mesh 'm': vertices"),
+        (_doc(meshes=[{"name": "m", "vertices": "abc", "faces": []}]), r"meshes\[0\]: "),
+        (_doc(meshes=[{"name": "m", "vertices": []}]), r"meshes\[0\]: missing key 'faces'"),
+        (_doc(movers={}), r"movers: must be a list, got dict"),
+        (_doc(movers=[{"x": 1, "y": 1, "vx": 0}]), r"movers\[0\]: missing key 'vy'"),
+        (_doc(movers=[{"x": 1, "y": 1, "vx": 0, "vy": "f"}]), r"movers\[0\]\.vy: must be a finite number"),
+        (_doc(movers=[{"x": 1, "y": 1, "vx": 0, "vy": 0, "radius": -1}]), r"movers\[0\]\.radius: must be a number > 0"),
+        (_doc(movers=[{"x": 1, "y": 1, "vx": 0, "vy": 0, "height": 0}]), r"movers\[0\]\.height: must be a number > 0"),
+        (_doc(bounds=[-1, -1, 5, 5]), r"goal .*outside bounds"),
+    ],
+)
+def test_more_malformed_json_names_key(tmp_path: Path, doc: object, pattern: str) -> None:
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(doc))
+    with pytest.raises(WorldFileError, match=r"bad\.json: " + pattern):
+        load_world(path)

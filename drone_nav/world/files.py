@@ -14,10 +14,10 @@ ignored, except *directives*: comment lines of the form ``# @key value`` that ov
 
 Anything not given comes from ``WorldConfig()`` defaults (start (0, 0, 1), goal (10, 10, 1), radius
 0.25 m, height 3 m, bounds (-2, -2, 14, 14)). A file without cylinder lines (even an empty file) is a
-valid world without obstacles, by design: an empty arena is a legitimate test world. Without a ``@bounds`` directive the bounds grow, if
-needed, to hold every cylinder plus a 1 m margin. ``save_world`` writes all directives, so a text
-file round-trips exactly (floats are written with ``repr``); it refuses worlds whose cylinders
-differ in height or that hold meshes (use JSON).
+valid world without obstacles, by design: an empty arena is a legitimate test world. Without a
+``@bounds`` directive the bounds grow, if needed, to hold every cylinder plus a 1 m margin.
+``save_world`` writes all directives, so a text file round-trips exactly (floats are written with
+``repr``); it refuses worlds whose cylinders differ in height or that hold meshes (use JSON).
 
 **JSON** (``.json``)::
 
@@ -36,8 +36,9 @@ differ in height or that hold meshes (use JSON).
     }
 
 Unknown keys are errors (they are usually typos). Every error is a :class:`WorldFileError` naming
-the file and the line (text) or the key path (JSON), e.g. ``maps/a.txt:7: expected 'x,y' or
-'x,y,radius', got 'abc'`` or ``maps/a.json: cylinders[3].radius: must be a number > 0, got -1``.
+the file and the line (text: the offending line or directive) or the key path (JSON), e.g.
+``maps/a.txt:7: expected 'x,y' or 'x,y,radius', got 'abc'`` or
+``maps/a.json: cylinders[3].radius: must be a number > 0, got -1``.
 A cylinder whose surface comes within the default drone radius (0.36 m) of the start or goal in
 xy is an error. Saving is atomic: a temporary file in the same directory, then ``os.replace``.
 """
@@ -112,6 +113,7 @@ def _numbers(where: str, text: str, n: int, what: str) -> tuple[float, ...]:
 def _load_text(path: Path, clearance: float) -> World:
     d = WorldConfig()
     meta: dict[str, object] = {}
+    meta_line: dict[str, int] = {}  # the line of each directive, for errors
     rows: list[tuple[int, str]] = []
     try:
         lines = path.read_text(encoding="utf-8").splitlines()
@@ -128,6 +130,7 @@ def _load_text(path: Path, clearance: float) -> World:
                 if key not in _DIRECTIVES:
                     raise WorldFileError(f"{where}: unknown directive '@{key}' (known: "
                                          f"{', '.join('@' + k for k in _DIRECTIVES)})")
+                meta_line[key] = lineno
                 if key == "name":
                     meta[key] = value
                 else:
@@ -144,7 +147,7 @@ def _load_text(path: Path, clearance: float) -> World:
     height = float(meta.get("height", d.height))  # type: ignore[arg-type]
     for key, value in (("radius", radius), ("height", height), ("goal_radius", meta.get("goal_radius"))):
         if value is not None and float(value) <= 0.0:  # type: ignore[arg-type]
-            raise WorldFileError(f"{path}: @{key} must be > 0, got {value}")
+            raise WorldFileError(f"{path}:{meta_line[key]}: @{key} must be > 0, got {value}")
     cyl = np.zeros((len(rows), 4))
     for k, (lineno, line) in enumerate(rows):
         where = f"{path}:{lineno}"
@@ -183,8 +186,9 @@ def _load_text(path: Path, clearance: float) -> World:
                      cylinders=cyl)
     except WorldFileError:
         raise
-    except WorldError as err:
-        raise WorldFileError(f"{path}: {err}") from err
+    except WorldError as err:  # start, goal or goal radius against the bounds: name the first such directive
+        line = min((meta_line[k] for k in ("bounds", "start", "goal", "goal_radius") if k in meta_line), default=None)
+        raise WorldFileError(f"{path}{'' if line is None else f':{line}'}: {err}") from err
 
 
 def _fmt(values: np.ndarray | tuple[float, ...]) -> str:
