@@ -15,9 +15,8 @@ from collections.abc import Iterator
 import pytest
 
 try:  # hypothesis keeps its working files out of the checkout
-    from hypothesis.configuration import set_hypothesis_home_dir
-
     from hypothesis import settings
+    from hypothesis.configuration import set_hypothesis_home_dir
 
     set_hypothesis_home_dir(os.path.join(tempfile.gettempdir(), "drone_nav_hypothesis"))
     # Examples per property: 300 by default; eval/mutation.py asks for fewer (each mutant reruns the properties).

@@ -177,11 +177,23 @@ def test_configs_reject_bad_values(cls: type, field: str, value: object) -> None
 
 
 def test_occupancy_of_the_expert_matches_the_planner() -> None:
-    """The expert's field is blocked exactly where the baseline planner's grid is (same rasteriser)."""
+    """The expert's field and the planner's grid are blocked exactly where the definition says: cell centres
+    closer than the inflation radius to a cylinder surface or an arena wall (computed here by brute force)."""
     world = generate(WorldConfig(style="gaps", count=25), np.random.default_rng(2))
-    field, grid = cost_to_go(world, 0.6, 0.1)
-    np.testing.assert_array_equal(grid.blocked, occupancy_grid(world, 0.6, 0.1).blocked)
-    assert np.all(np.isinf(field[grid.blocked]))
+    radius, res = 0.6, 0.1
+    field, grid = cost_to_go(world, radius, res)
+    b = world.bounds
+    iy, ix = np.meshgrid(np.arange(grid.blocked.shape[0]), np.arange(grid.blocked.shape[1]), indexing="ij")
+    xy = grid.centres(iy.ravel(), ix.ravel())
+    c = world.cylinders
+    surface = np.hypot(xy[:, None, 0] - c[None, :, 0], xy[:, None, 1] - c[None, :, 1]) - c[None, :, 2]
+    wall = np.minimum.reduce([xy[:, 0] - b[0], b[2] - xy[:, 0], xy[:, 1] - b[1], b[3] - xy[:, 1]])
+    expected = ((surface.min(axis=1) < radius) | (wall < radius)).reshape(grid.blocked.shape)
+    assert grid.blocked.shape == (round((b[3] - b[1]) / res), round((b[2] - b[0]) / res))
+    assert 0.1 < expected.mean() < 0.9  # a real mix of free and blocked cells
+    np.testing.assert_array_equal(grid.blocked, expected)
+    np.testing.assert_array_equal(occupancy_grid(world, radius, res).blocked, expected)
+    assert np.all(np.isinf(field[expected])) and np.isfinite(field[~expected]).mean() > 0.9
 
 
 # ------------------------------------------------------------------------------------------------- DAgger

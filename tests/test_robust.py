@@ -64,17 +64,33 @@ def test_physical_randomisation_is_seeded_and_the_nominal_controller_copes() -> 
         _, _, _, code = a.step(np.zeros((16, 2)))
     assert np.all(code == 0)
     np.testing.assert_allclose(a.sim.pos[:, 2], 1.0, atol=0.03)
+    # The drawn values reach the physics: in a steady hover each drone's rotors carry its own weight with its
+    # own thrust coefficient, sum_i kf w_i^2 = m g (a nominal mass or kf in the physics would miss by ~10 %).
+    from drone_nav.control import layout as L
+
+    g = -float(a.sim.model.opt.gravity[2])
+    lift = kf * (a.sim.rotor_speeds ** 2).sum(axis=1)
+    others = float(a.sim.model.body_mass.sum() - a.sim.model.body_mass[a.perturb.body])  # rotors etc., nominal
+    np.testing.assert_allclose(lift, (masses + others) * g, rtol=2e-3)
+    nominal = float(a.perturb.nominal_rotor[L.R_KF])
+    assert np.abs(lift / (nominal * (a.sim.rotor_speeds ** 2).sum(axis=1)) - 1).max() > 0.03  # kf really varied
 
 
 def test_slow_sensor_holds_its_reading() -> None:
     cfg = EnvConfig(start_noise=0.0, randomization=RandomizationConfig(pos_rate=10.0))
     core = NavCore(EMPTY, 1, env_cfg=cfg, seed=0)
     obs = [core.reset()[0, :2]]
+    true = [(core.goal[0, :2] - core.sim.pos[0, :2]).astype(np.float32)]
     for a in _actions(1, 25):
         o, *_ = core.step(a)
         obs.append(o[0, :2])
+        true.append((core.goal[0, :2] - core.sim.pos[0, :2]).astype(np.float32))
     changes = [t for t in range(1, 26) if not np.array_equal(obs[t], obs[t - 1])]
-    assert len(changes) <= 5 and all(np.diff(changes) % 5 == 0)
+    # 10 Hz under a 50 Hz control loop: a fresh reading every 5th step (random phase), held in between.
+    assert len(changes) >= 4 and set(np.diff(changes).tolist()) == {5}
+    for t in changes:  # each refresh is the true relative goal position at that step
+        np.testing.assert_allclose(obs[t], true[t], atol=1e-5)
+    assert not np.array_equal(true[changes[0] + 1], true[changes[0]])  # the drone moved while the reading held
 
 
 def test_noise_is_seeded() -> None:

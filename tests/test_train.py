@@ -165,3 +165,25 @@ def test_curriculum_preset_trains_and_bad_levels_are_refused(tmp_path: Path) -> 
     with pytest.raises(ConfigError, match="levels"):
         main(["--preset-file", str(bad), "--run-dir", str(tmp_path / "no"), "--no-progress"])
     assert not (tmp_path / "no").exists()
+
+
+def test_best_checkpoint_is_the_highest_success_then_the_fastest(tmp_path: Path) -> None:
+    """best.pt holds the iteration with the highest evaluation success; at equal success the shorter time to
+    goal wins, and a later iteration that only ties (success and time) does not replace it."""
+    preset = tmp_path / "three.toml"
+    preset.write_text(tiny_preset(epochs=1, total_frames=480, eval_episodes=4))
+    run = tmp_path / "run"
+    main(["--preset-file", str(preset), "--run-dir", str(run), "--no-progress"])
+    rows = _rows(run)
+    assert len(rows) == 3
+    best_it, best = None, (-1.0, math.inf)
+    for r in rows:
+        t = float(r["eval_time_to_goal"])
+        key = (float(r["eval_success"]), t if math.isfinite(t) else math.inf)
+        if key[0] > best[0] or (key[0] == best[0] and key[1] < best[1]):
+            best_it, best = int(r["iteration"]), key
+    ck = load_checkpoint(run / "checkpoints" / "best.pt")
+    assert ck["iteration"] == best_it + 1
+    assert float(ck["history"]["best_success"]) == best[0]
+    latest = load_checkpoint(run / "checkpoints" / "latest.pt")
+    assert latest["iteration"] == 3 and float(latest["history"]["best_success"]) == best[0]

@@ -100,10 +100,20 @@ def test_unsolvable_sample_is_reported() -> None:
 
 
 def test_default_world_is_fixed() -> None:
+    """The embedded default world is pinned by its data (a digest of the exact floats and a few values), not by
+    comparing the generator with itself: a change to the generator or its seed fails here."""
+    import hashlib
+
     w = default_world()
     assert w.name == "default" and w.n_cylinders == 34
-    again = generate(WorldConfig(), np.random.default_rng(0))
-    np.testing.assert_array_equal(w.cylinders, again.cylinders)
+    np.testing.assert_array_equal(w.bounds, [-2, -2, 14, 14])
+    np.testing.assert_array_equal(w.start, [0, 0, 1])
+    np.testing.assert_array_equal(w.goal, [10, 10, 1])
+    assert w.goal_radius == 0.5
+    np.testing.assert_array_equal(w.cylinders[:2], [[8.91746362250036, 3.7770139926941844, 0.25, 3.0],
+                                                    [11.385783348803814, 12.778578081888105, 0.25, 3.0]])
+    digest = hashlib.sha256(np.ascontiguousarray(w.cylinders, dtype="<f8").tobytes()).hexdigest()
+    assert digest == "dc1bcd8b0b7f73a4a99334b4c2913b02b76eb11c1900cbcf7a306cd5f914f58c"
 
 
 def test_config_validation_names_field() -> None:
