@@ -127,7 +127,10 @@ def test_save_is_atomic_on_failure(tmp_path: Path, monkeypatch: pytest.MonkeyPat
     before = path.read_bytes()
     other = _world().replace(name="other")
 
-    def broken_fsync(fd: int) -> None:
+    seen: list[str] = []
+
+    def broken_fsync(fd: int) -> None:  # the new bytes sit in a hidden temp file next to the target
+        seen.extend(p.name for p in tmp_path.iterdir() if p.name != "keep.json")
         raise OSError(5, "Input/output error")
 
     monkeypatch.setattr("os.fsync", broken_fsync)
@@ -135,6 +138,7 @@ def test_save_is_atomic_on_failure(tmp_path: Path, monkeypatch: pytest.MonkeyPat
         save_world(other, path)
     assert path.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.json"]
+    assert len(seen) == 1 and seen[0].startswith(".keep.json.") and seen[0].endswith(".tmp")  # *.tmp: gitignored
     monkeypatch.undo()
     save_world(other, path)
     assert load_world(path).name == "other"
@@ -205,6 +209,9 @@ def test_bounds_grow_around_cylinders_on_every_side(tmp_path: Path) -> None:
     ("# @radius 1, 2\n", r"d\.txt:1: @radius: expected 1 comma-separated numbers"),
     ("# @name x\n# @Start 0, 0, 1\n", r"d\.txt:2: unknown directive '@Start' \(known: @name, @bounds"),
     ("5, 5, -0.2\n", r"d\.txt:1: radius must be > 0, got -0\.2"),
+    ("5, 5, 0\n", r"d\.txt:1: radius must be > 0, got 0\.0"),
+    ("# @start 20, 3, 1\n", r"d\.txt:1: start .*outside bounds"),
+    ("\n\n# @goal 3, -9, 1\n", r"d\.txt:3: goal .*outside bounds"),
     ("5, 5, 0.2, 7\n", r"d\.txt:1: expected 'x,y' or 'x,y,radius', got '5, 5, 0\.2, 7'"),
     ("5\n", r"d\.txt:1: expected 'x,y' or 'x,y,radius', got '5'"),
     ("5, inf\n", r"d\.txt:1: values must be finite, got '5, inf'"),
@@ -315,6 +322,72 @@ def test_json_movers_meshes_and_defaults(tmp_path: Path) -> None:
     ],
 )
 def test_more_malformed_json_names_key(tmp_path: Path, doc: object, pattern: str) -> None:
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(doc))
+    with pytest.raises(WorldFileError, match=r"bad\.json: " + pattern):
+        load_world(path)
+
+
+def test_trailing_comments_may_hold_hashes(tmp_path: Path) -> None:
+    path = tmp_path / "h.txt"
+    path.write_text("5, 5  # post # with # hashes\n")
+    np.testing.assert_array_equal(load_world(path).cylinders[:, :2], [[5, 5]])
+
+
+def test_bounds_edges_are_inclusive_and_each_side_checked(tmp_path: Path) -> None:
+    path = tmp_path / "e.txt"
+    head = "# @bounds -3, -1, 16, 12\n# @goal 10, 9, 1\n"
+    path.write_text(head + "-3, 6\n16, 6\n6, -1\n6, 12\n")  # exactly on each edge: inside
+    assert load_world(path).n_cylinders == 4
+    for row in ("-3.001, 6", "16.001, 6", "6, -1.001", "6, 12.001", "13, 6", "6, 15"):  # just outside one edge
+        x, y = map(float, row.split(","))
+        path.write_text(head + row + "\n")
+        if -3 <= x <= 16 and -1 <= y <= 12:
+            assert load_world(path).n_cylinders == 1
+        else:
+            with pytest.raises(WorldFileError, match=r"e\.txt:3: cylinder at .* lies outside @bounds"):
+                load_world(path)
+
+
+def test_clearance_uses_both_coordinates_and_is_inclusive(tmp_path: Path) -> None:
+    path = tmp_path / "k.txt"
+    # Start (1, 4): a cylinder 0.75 m away in x from it (surface 0.5 m) is exactly at a 0.5 m clearance: allowed.
+    path.write_text("# @start 1, 4, 1\n1.75, 4\n")
+    load_world(path, clearance=0.5)
+    path.write_text("# @start 1, 4, 1\n1.74, 4\n")
+    with pytest.raises(WorldFileError, match=r"k\.txt:2: .*covers the start \(1\.0, 4\.0\)"):
+        load_world(path, clearance=0.5)
+    path.write_text("# @start 1, 4, 1\n4, 1\n")  # near (4, 1), i.e. x and y swapped, but far from (1, 4)
+    load_world(path, clearance=0.5)
+
+
+def test_text_refusals_say_why(tmp_path: Path) -> None:
+    w = _world()
+    two = w.cylinders.copy()
+    two[: len(two) // 2, 3] = 2.0
+    with pytest.raises(WorldFileError, match=r"t\.txt: text world files hold one height for all cylinders; this "
+                                             r"world has 2 different heights \(use \.json\)"):
+        save_world(w.with_cylinders(two), tmp_path / "t.txt")
+    box = np.array([[x, y, z] for x in (4, 5) for y in (4, 5) for z in (0, 2)], dtype=float)
+    faces = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+                      [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+    with pytest.raises(WorldFileError, match=r"t\.txt: text world files cannot hold mesh obstacles \(use \.json\)"):
+        save_world(w.replace(meshes=(MeshObstacle("box", box, faces),)), tmp_path / "t.txt")
+    with pytest.raises(WorldFileError, match=r"t\.txt: text world files cannot hold moving obstacles \(use \.json\)"):
+        save_world(w.replace(movers=np.array([[5.0, 5.0, 0.3, 2.0, 1.0, 0.0]])), tmp_path / "t.txt")
+    with pytest.raises(WorldFileError, match=r"w\.yml: unknown world file suffix '\.yml' \(use \.txt, \.csv, \.json\)"):
+        load_world(tmp_path / "w.yml")
+
+
+@pytest.mark.parametrize(("doc", "pattern"), [
+    (_doc(cylinders=[{"x": 5.0, "y": 5.0, "radus": 1}]), r"cylinders\[0\]: unknown key 'radus' \(known: height, "
+                                                          r"radius, x, y\)"),
+    (_doc(cylinders=[{"x": "a", "y": 5.0}]), r"cylinders\[0\]\.x: must be a finite number, got 'a'"),
+    (_doc(movers=[{"x": None, "y": 1, "vx": 0, "vy": 0}]), r"movers\[0\]\.x: must be a finite number"),
+    (_doc(movers=[{"x": 1, "y": [], "vx": 0, "vy": 0}]), r"movers\[0\]\.y: must be a finite number"),
+    (_doc(movers=[{"x": 1, "y": 1, "vx": "s", "vy": 0}]), r"movers\[0\]\.vx: must be a finite number"),
+])
+def test_json_errors_name_the_exact_key(tmp_path: Path, doc: object, pattern: str) -> None:
     path = tmp_path / "bad.json"
     path.write_text(json.dumps(doc))
     with pytest.raises(WorldFileError, match=r"bad\.json: " + pattern):
