@@ -2,9 +2,12 @@
 
     python eval/tune_controller.py [--plot docs/figures/controller_step.png]
 
-Flies (native controller, default DroneConfig): a 3 s hover at 1 m from a start at 0.7 m; a 0 -> 5 m/s
-step along x (5 s); a 0 -> 10 m/s step (6 s). Measurements come from :mod:`drone_nav.analysis`, the
-same code the controller tests use.
+Flies (native controller, default DroneConfig, i.e. the agile envelope derived from the airframe,
+:mod:`drone_nav.config.envelope`): a 3 s hover at 1 m from a start at 0.7 m; a 0 -> 5 m/s step along x
+(5 s); a 0 -> 10 m/s step (6 s); and the envelope targets of issue 13: 0 -> 10 m/s and 10 -> 0 m/s along
+x and along a diagonal, each with 10-90 % rise <= 1.2 s, overshoot <= 5 %, altitude error <= 0.15 m.
+``--legacy`` flies the envelope before issue 13 instead. Measurements come from :mod:`drone_nav.analysis`,
+the same code the controller tests use.
 """
 
 from __future__ import annotations
@@ -21,8 +24,8 @@ import numpy as np
 
 from drone_nav import names
 from drone_nav.airframe import build_airframe_model
-from drone_nav.analysis import StepResponse, fly_step_response, step_metrics, tracking_metrics
-from drone_nav.config import DroneConfig
+from drone_nav.analysis import StepResponse, along, fly_step_response, step_metrics, tracking_metrics
+from drone_nav.config import ControllerConfig, DroneConfig
 from drone_nav.sim import Simulation
 
 
@@ -31,12 +34,13 @@ def _row(name: str, value: float, unit: str, target: str, ok: bool) -> str:
 
 
 def _plot(path: Path, runs: list[tuple[str, float, StepResponse]], w_hover: float, w_max: float) -> None:
-    fig, axes = plt.subplots(3, len(runs), figsize=(6 * len(runs), 8), sharex="col", squeeze=False)
+    fig, axes = plt.subplots(3, len(runs), figsize=(4.5 * len(runs), 8), sharex="col", squeeze=False)
     for col, (title, target, r) in enumerate(runs):
         ax = axes[0, col]
-        ax.plot(r.t, r.vel[:, 0], label="v_x")
-        ax.plot(r.t, r.vel[:, 1], label="v_y")
-        ax.axhline(target, color="k", ls="--", lw=0.8, label="setpoint")
+        ax.plot(r.t, np.hypot(r.vel[:, 0], r.vel[:, 1]), label="|v_xy|")
+        ax.plot(r.t, r.vel[:, 0], lw=0.8, label="v_x")
+        ax.plot(r.t, r.vel[:, 1], lw=0.8, label="v_y")
+        ax.axhline(target, color="k", ls="--", lw=0.8, label="setpoint speed")
         ax.set_ylabel("velocity (m/s)")
         ax.set_title(title)
         ax.legend(loc="lower right")
@@ -63,9 +67,10 @@ def _plot(path: Path, runs: list[tuple[str, float, StepResponse]], w_hover: floa
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--plot", type=Path, default=Path("docs/figures/controller_step.png"))
+    parser.add_argument("--legacy", action="store_true", help="the legacy envelope (35 deg, 6.5 m/s^2)")
     args = parser.parse_args()
 
-    cfg = DroneConfig()
+    cfg = DroneConfig(controller=ControllerConfig.from_dict(None)) if args.legacy else DroneConfig()
     model = build_airframe_model(cfg)
     m_total = float(model.body_subtreemass[model.body(names.BODY).id])
     w_hover = cfg.airframe.hover_omega(cfg.sim.gravity, m_total)
@@ -110,14 +115,34 @@ def main() -> int:
     add("10 m/s: peak rotor speed", float(r10.rotor_speeds.max()), "rad/s", f"<= {cfg.airframe.omega_max:g}",
         float(r10.rotor_speeds.max()) <= cfg.airframe.omega_max)
 
-    print(f"Controller tuning figures (default DroneConfig; hover speed {w_hover:.2f} rad/s, m = {m_total:.3f} kg)")
+    # The envelope targets: accelerate and brake at 10 m/s, along x and along a diagonal.
+    steps: list[tuple[str, float, StepResponse]] = []
+    for name, v0, v1, heading in (("0 -> 10 m/s (x)", 0.0, 10.0, 0.0), ("0 -> 10 m/s (diag)", 0.0, 10.0, math.pi / 4),
+                                  ("10 -> 0 m/s (x)", 10.0, 0.0, 0.0),
+                                  ("10 -> 0 m/s (diag)", 10.0, 0.0, -3 * math.pi / 4)):
+        r = fly_step_response(cfg, v1, 4.0, hover_time=5.0 if v0 else 1.0, heading=heading, v_start=v0, model=model)
+        m = step_metrics(r.t, along(r, heading), v1)
+        dz = tracking_metrics(r, z_ref=1.0)["altitude_deviation"]
+        add(f"{name}: rise 10-90 %", m["rise_time"], "s", "<= 1.2 s", m["rise_time"] <= 1.2)
+        add(f"{name}: overshoot", m["overshoot"] * 100, "%", "<= 5 %", m["overshoot"] <= 0.05)
+        add(f"{name}: altitude error", dz * 100, "cm", "<= 15 cm", dz <= 0.15)
+        if heading:
+            steps.append((name, v1, r))
+    env = cfg.controller.envelope(cfg.airframe, cfg.sim.gravity)
+
+    print(f"Controller tuning figures ({'legacy' if args.legacy else 'default'} DroneConfig; hover speed "
+          f"{w_hover:.2f} rad/s, m = {m_total:.3f} kg)")
+    print(f"airframe envelope: thrust/weight {env.thrust_to_weight:.3f}, usable collective/weight "
+          f"{env.collective_to_weight:.3f}, hold tilt {math.degrees(env.hold_tilt):.1f} deg -> a_max "
+          f"{env.max_acc_xy:.2f} m/s^2; in use: max_acc_xy {cfg.controller.max_acc_xy:g} m/s^2, max_tilt "
+          f"{math.degrees(cfg.controller.max_tilt):.1f} deg")
     print(f"{'figure':<34} {'value':>10} {'unit':<6} {'target':<12} result")
     print("-" * 72)
     print("\n".join(rows))
     print("-" * 72)
     print("ALL PASS" if ok_all else "SOME TARGETS MISSED")
 
-    _plot(args.plot, [("0 -> 5 m/s step (x)", 5.0, r5), ("0 -> 10 m/s step (x)", 10.0, r10)],
+    _plot(args.plot, [("0 -> 5 m/s step (x)", 5.0, r5), ("0 -> 10 m/s step (x)", 10.0, r10), *steps],
           w_hover, cfg.airframe.omega_max)
     print(f"plot: {args.plot}")
     return 0 if ok_all else 1

@@ -157,6 +157,10 @@ class EnvConfig:
     coverage). Evaluation always starts at the world's start (:meth:`for_evaluation`)."""
     spread_clearance: float = 0.3
     """Clearance of spread-out starts beyond the drone's footprint, m."""
+    spread_width: float = float("inf")
+    """How far from the shortest (soft-margin) way from the world's start to its goal a spread-out start may
+    lie, m (inf: anywhere in free space). Starting along the way is the 'restart from a demonstration'
+    curriculum of Salimans & Chen (2018), with the planner's way as the demonstration."""
     altitude: float | None = None
     """Flight altitude setpoint, m (None: the world's start height)."""
     min_altitude: float = 0.15
@@ -178,6 +182,8 @@ class EnvConfig:
         base.positive(self, "max_command_speed", "speed_limit", "ray_range", "max_altitude")
         base.non_negative(self, "start_noise", "min_altitude", "ray_inflate", "spread_clearance",
                             "geodesic_margin", "geodesic_weight")
+        if not (isinstance(self.spread_width, (int, float)) and self.spread_width > 0):
+            raise base.ConfigError(self, "spread_width", f"must be > 0 m (inf: anywhere), got {self.spread_width!r}")
         base.one_of(self, "progress_distance", PROGRESS_DISTANCES)
         base.in_range(self, "spread_starts", 0.0, 1.0)
         base.positive_int(self, "max_episode_steps", "n_rays", "history_stride")

@@ -297,8 +297,10 @@ class NavCore:
         geo = GeodesicField(world, self.drone_cfg.airframe.footprint_radius, soft_margin=cfg.geodesic_margin,
                             soft_weight=cfg.geodesic_weight)
         d_start = float(geo(world.start[None, :2])[0])
-        cells = (geo.start_cells(cfg.spread_clearance, d_start, world.goal_radius + 0.5) if cfg.spread_starts > 0
-                 else np.zeros((0, 2)))
+        cells = np.zeros((0, 2))
+        if cfg.spread_starts > 0:
+            way = geo.descent(world.start[:2]) if np.isfinite(cfg.spread_width) else None
+            cells = geo.start_cells(cfg.spread_clearance, d_start, world.goal_radius + 0.5, way, cfg.spread_width)
         if len(self._geo_cache) >= 256:
             self._geo_cache.pop(next(iter(self._geo_cache)))
         self._geo_cache[id(world)] = (world, geo, cells)

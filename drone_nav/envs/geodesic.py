@@ -28,15 +28,16 @@ class GeodesicField:
     ``resolution`` m. With ``soft_margin`` > 0 every metre within ``soft_margin`` m of the inflated obstacles
     counts up to 1 + ``soft_weight`` times (:func:`~drone_nav.world.solvable.cost_to_go`): the field then
     falls fastest along ways that keep clear of the posts and pass through the middle of gaps. Raises
-    :class:`~drone_nav.world.layout.WorldError` when no cell reaches the goal."""
+    :class:`~drone_nav.world.layout.WorldError` when the start's cell cannot reach the goal."""
 
     def __init__(self, world: World, drone_radius: float, resolution: float = 0.1, soft_margin: float = 0.0,
                  soft_weight: float = 0.0) -> None:
         field, grid = cost_to_go(world, drone_radius, resolution, soft_margin, soft_weight)
         reach = np.isfinite(field)
-        if not reach.any():
+        sy, sx = grid.cell_of(world.start[:2])
+        if not reach[sy, sx]:
             raise WorldError(f"world {world.name!r}: no free cell for a drone of radius {drone_radius} m reaches "
-                             "the goal (geodesic distance undefined)")
+                             "the goal from the start (geodesic distance undefined)")
         if not reach.all():  # blocked or cut-off cells: nearest reachable cell + the straight way to it
             gap, (iy, ix) = ndimage.distance_transform_edt(~reach, return_indices=True)
             field = np.where(reach, field, field[iy, ix] + gap * grid.resolution)
@@ -54,11 +55,36 @@ class GeodesicField:
         """Distances (M,) m at points ``xy`` (M, 2) m (bilinear between cell centres, clamped to the grid)."""
         return FieldStack([self]).lookup(np.zeros(len(xy), dtype=np.int64), xy)
 
-    def start_cells(self, clearance: float, max_distance: float, min_distance: float) -> np.ndarray:
+    def descent(self, xy: np.ndarray) -> np.ndarray:
+        """Cells (P, 2) (iy, ix) of the steepest descent of the field from the cell of ``xy`` (2,) m to the goal:
+        the shortest (soft-margin) way, one 8-connected move per row."""
+        ny, nx = self.values.shape
+        iy, ix = (int(np.clip(np.floor((xy[k] - self.origin[k]) / self.resolution), 0, n - 1))
+                  for k, n in ((1, ny), (0, nx)))
+        v = np.where(self.reachable, self.values, np.inf)
+        pad = np.pad(v, 1, constant_values=np.inf)
+        out = [(iy, ix)]
+        for _ in range(ny * nx):
+            window = pad[iy:iy + 3, ix:ix + 3]
+            k = int(np.argmin(window))
+            dy, dx = divmod(k, 3)
+            if window[dy, dx] >= v[iy, ix]:
+                break
+            iy, ix = iy + dy - 1, ix + dx - 1
+            out.append((iy, ix))
+        return np.array(out, dtype=np.int64)
+
+    def start_cells(self, clearance: float, max_distance: float, min_distance: float,
+                    near: np.ndarray | None = None, width: float = np.inf) -> np.ndarray:
         """Centres (K, 2) m of the reachable cells at least ``clearance`` m (beyond the drone radius) from every
-        obstacle and wall, whose distance to the goal lies in [``min_distance``, ``max_distance``] m."""
+        obstacle and wall, whose distance to the goal lies in [``min_distance``, ``max_distance``] m, and (with
+        ``near``, cells (P, 2) (iy, ix) of a way) at most ``width`` m from that way."""
         ok = ~occupancy_grid(self.world, self.drone_radius + clearance, self.resolution).blocked & self.reachable
         ok &= (self.values >= min_distance) & (self.values <= max_distance)
+        if near is not None and np.isfinite(width):
+            off = np.ones_like(ok)
+            off[near[:, 0], near[:, 1]] = False
+            ok &= ndimage.distance_transform_edt(off) * self.resolution <= width
         iy, ix = np.nonzero(ok)
         return self.origin + (np.stack([ix, iy], axis=1) + 0.5) * self.resolution
 

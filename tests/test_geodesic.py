@@ -1,0 +1,127 @@
+"""Geodesic progress and spread-out starts (issue 13): the exploration aids of the default preset."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from drone_nav import task
+from drone_nav.config import ConfigError
+from drone_nav.config.env import EnvConfig
+from drone_nav.envs.core import NavCore
+from drone_nav.envs.geodesic import FieldStack, GeodesicField
+from drone_nav.world.layout import World, WorldError
+
+FOOTPRINT = 0.3555
+
+
+def _world(cylinders: list[tuple[float, float, float, float]], goal: tuple[float, float] = (10.0, 0.0)) -> World:
+    return World(name="geo", bounds=np.array([-2.0, -6.0, 14.0, 6.0]), start=np.array([0.0, 0.0, 1.0]),
+                 goal=np.array([goal[0], goal[1], 1.0]), goal_radius=0.5,
+                 cylinders=np.array(cylinders, dtype=float).reshape(-1, 4))
+
+
+def _wall(gap_y: float) -> list[tuple[float, float, float, float]]:
+    """Posts across x = 5 from y = -6 to 6 (touching), leaving one gap around y = ``gap_y``."""
+    return [(5.0, y, 0.25, 3.0) for y in np.arange(-5.75, 6.0, 0.5) if abs(y - gap_y) > 0.9]
+
+
+def test_empty_world_field_is_close_to_the_straight_distance() -> None:
+    g = GeodesicField(_world([]), FOOTPRINT)
+    pts = np.array([[0.0, 0.0], [10.0, 0.0], [4.0, 3.0], [12.0, -4.0], [-1.0, 5.0]])
+    straight = np.hypot(pts[:, 0] - 10.0, pts[:, 1])
+    d = g(pts)
+    assert d[1] < 0.15  # the goal cell
+    # The 8-connected grid overestimates by at most 1 / cos(22.5 deg) - 1 = 8 % (plus a cell).
+    np.testing.assert_array_less(straight - 0.15, d)
+    np.testing.assert_array_less(d, straight * 1.083 + 0.15)
+
+
+def test_field_goes_round_a_wall_where_the_straight_distance_does_not() -> None:
+    w = _world(_wall(gap_y=4.0))
+    g = GeodesicField(w, FOOTPRINT)
+    before_wall, toward_gap = np.array([[4.2, 0.0]]), np.array([[3.0, 3.0]])
+    # Straight-line distance says: go to the wall (closer); the geodesic one says: go to the gap.
+    assert np.hypot(10 - 4.2, 0) < np.hypot(10 - 3.0, 3.0)
+    assert g(toward_gap)[0] < g(before_wall)[0] - 1.0
+    # Through the gap: 0 -> (5, 4) -> (10, 0) is about 6.4 + 6.4 m.
+    assert g(np.array([[0.0, 0.0]]))[0] == pytest.approx(np.hypot(5, 4) * 2, rel=0.1)
+    # Finite everywhere, even inside a post (nearest reachable cell + the way out).
+    assert np.all(np.isfinite(g.values)) and not g.reachable[g.values.shape[0] // 2, 70]
+
+
+def test_soft_margin_prefers_the_middle_of_a_gap() -> None:
+    w = _world(_wall(gap_y=0.0))
+    soft = GeodesicField(w, FOOTPRINT, soft_margin=0.6, soft_weight=3.0)
+    plain = GeodesicField(w, FOOTPRINT)
+    middle, edge = np.array([[5.0, 0.0]]), np.array([[5.0, 0.45]])
+    assert soft(edge)[0] - soft(middle)[0] > plain(edge)[0] - plain(middle)[0] + 0.1
+
+
+def test_unreachable_goal_is_an_error() -> None:
+    ring = [(10.0 + 1.5 * np.cos(a), 1.5 * np.sin(a), 0.3, 3.0) for a in np.linspace(0, 2 * np.pi, 20, endpoint=False)]
+    with pytest.raises(WorldError, match="no free cell"):
+        GeodesicField(_world(ring), FOOTPRINT)  # the goal walled in: the start cannot reach it
+
+
+def test_stack_reads_each_environment_its_own_field() -> None:
+    a, b = GeodesicField(_world([]), FOOTPRINT), GeodesicField(_world([], goal=(0.0, 4.0)), FOOTPRINT)
+    stack = FieldStack([a, b, a])
+    xy = np.array([[10.0, 0.0], [10.0, 0.0], [0.0, 4.0]])
+    d = stack.lookup(np.arange(3), xy)
+    assert d[0] < 0.15 and d[1] > 10.0 and d[2] > 10.0
+
+
+def test_geodesic_progress_term_is_the_fields_decrease() -> None:
+    w = _world(_wall(gap_y=4.0))
+    cfg = EnvConfig(progress_distance="geodesic", start_noise=0.0)
+    core = NavCore(w, 2, env_cfg=cfg, seed=0)
+    core.reset()
+    g = GeodesicField(w, core.drone_cfg.airframe.footprint_radius, soft_margin=cfg.geodesic_margin,
+                      soft_weight=cfg.geodesic_weight)
+    for _ in range(30):  # toward the wall / toward the gap
+        before = g(core.sim.pos[:, :2])
+        _, _, terms, _ = core.step(np.array([[0.25, 0.0], [0.1, 0.25]]))
+        after = g(core.sim.pos[:, :2])
+        np.testing.assert_allclose(terms["progress"], cfg.reward.progress * (before - after), rtol=1e-6, atol=1e-9)
+    straight = np.hypot(10.0 - core.sim.pos[:, 0], core.sim.pos[:, 1])
+    assert np.all(core.dist_prev > straight + 1.0)  # the way round the wall is longer than the straight line
+    euclid = NavCore(w, 2, env_cfg=dataclasses.replace(cfg, progress_distance="euclidean"), seed=0)
+    euclid.reset()
+    _, _, t_e, _ = euclid.step(np.array([[0.5, 0.0], [0.0, 0.5]]))
+    assert set(t_e) == set(terms) == set(task.REWARD_TERMS)
+
+
+def test_spread_starts_are_free_nearer_than_the_start_and_off_in_evaluation() -> None:
+    w = _world(_wall(gap_y=4.0))
+    cfg = EnvConfig(spread_starts=1.0, start_noise=0.0)
+    core = NavCore(w, 64, env_cfg=cfg, seed=3)
+    core.reset()
+    xy = core.sim.pos[:, :2]
+    g = GeodesicField(w, core.drone_cfg.airframe.footprint_radius, soft_margin=cfg.geodesic_margin,
+                      soft_weight=cfg.geodesic_weight)
+    assert np.all(g(xy) <= g(w.start[None, :2])[0] + 0.2)
+    clear = np.min(np.hypot(xy[:, None, 0] - w.cylinders[None, :, 0], xy[:, None, 1] - w.cylinders[None, :, 1])
+                   - w.cylinders[None, :, 2], axis=1)
+    assert np.all(clear >= core.drone_cfg.airframe.footprint_radius + cfg.spread_clearance - 0.1)
+    assert np.ptp(xy[:, 0]) > 5.0 and np.ptp(xy[:, 1]) > 4.0  # spread over the map, both sides of the wall
+    assert np.all(np.hypot(xy[:, 0] - 10.0, xy[:, 1]) > w.goal_radius)
+    assert not core.env_cfg.for_evaluation().spread_starts
+    ev = NavCore(w, 8, env_cfg=cfg.for_evaluation(), seed=3)
+    ev.reset()
+    np.testing.assert_allclose(ev.sim.pos[:, :2], 0.0, atol=1e-9)
+    half = NavCore(w, 200, env_cfg=dataclasses.replace(cfg, spread_starts=0.5), seed=3)
+    half.reset()
+    at_start = np.all(np.abs(half.sim.pos[:, :2]) < 1e-9, axis=1).mean()
+    assert 0.35 < at_start < 0.65
+
+
+def test_bad_values_are_refused() -> None:
+    with pytest.raises(ConfigError, match="progress_distance"):
+        EnvConfig(progress_distance="manhattan")
+    with pytest.raises(ConfigError, match="spread_starts"):
+        EnvConfig(spread_starts=1.5)
+    with pytest.raises(ConfigError, match="geodesic_margin"):
+        EnvConfig(geodesic_margin=-1.0)
