@@ -1,0 +1,172 @@
+"""The velocity and attitude loops, their schedule and initialisation (drone_nav.control.cascade), on synthetic
+states: pure functions, no simulation."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from controller_params import LEVEL, hovering, params
+
+from drone_nav.control import cascade
+from drone_nav.control import layout as L
+
+RP, CP = params()
+G = CP[L.C_G]
+
+
+def test_quaternion_helpers() -> None:
+    for yaw in (0.0, 0.3, -1.2, 3.0):
+        assert cascade.yaw_of(math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)) == pytest.approx(yaw, abs=1e-12)
+    # Roll and pitch do not change the heading (ZYX): yaw 0.5 then pitch 0.3.
+    q = cascade.qmul(math.cos(0.25), 0.0, 0.0, math.sin(0.25), math.cos(0.15), 0.0, math.sin(0.15), 0.0)
+    assert cascade.yaw_of(*q) == pytest.approx(0.5, abs=1e-12)
+    i, j, k = (0.0, 1.0, 0.0, 0.0), (0.0, 0.0, 1.0, 0.0), (0.0, 0.0, 0.0, 1.0)
+    np.testing.assert_allclose(cascade.qmul(*i, *j), k)          # i j = k
+    np.testing.assert_allclose(cascade.qmul(*j, *i), [0, 0, 0, -1])  # j i = -k
+    np.testing.assert_allclose(cascade.qmul(*j, *k), i)
+    np.testing.assert_allclose(cascade.qmul(*k, *i), j)
+    np.testing.assert_allclose(cascade.qmul(2.0, 0, 0, 0, 0.5, 1.0, 2.0, 3.0), [1.0, 2.0, 4.0, 6.0])
+
+
+def test_init_hovers_and_keeps_a_given_setpoint() -> None:
+    s = np.zeros(L.STATE_SIZE)
+    s[L.S_I_VX] = 5.0  # stale memory is cleared
+    cascade.init(CP, s, 2.0, 0.3, 0.7)
+    assert (s[L.S_VX_SP], s[L.S_VY_SP], s[L.S_Z_SP], s[L.S_YAW_SP]) == (0.0, 0.0, CP[L.C_DEFAULT_ALT], 0.7)
+    assert s[L.S_SP_VALID] == 1.0 and s[L.S_INIT] == 1.0 and s[L.S_I_VX] == 0.0
+    assert s[L.S_T_RATE] == s[L.S_T_ATT] == s[L.S_T_VEL] == 2.0
+    np.testing.assert_allclose(s[L.S_FZ], CP[L.C_MASS] * G)
+    np.testing.assert_allclose(s[L.S_W:L.S_W + 4], math.sqrt(CP[L.C_MASS] * G / 4 / CP[L.C_KF]))
+    np.testing.assert_array_equal(s[L.S_WSP:L.S_WSP + 4], s[L.S_W:L.S_W + 4])
+    s2 = np.zeros(L.STATE_SIZE)
+    s2[L.S_VX_SP], s2[L.S_Z_SP], s2[L.S_YAW_SP], s2[L.S_SP_VALID] = 1.5, 2.5, -0.4, 1.0
+    cascade.init(CP, s2, 0.0, 1.0, 0.7)
+    assert (s2[L.S_VX_SP], s2[L.S_Z_SP], s2[L.S_YAW_SP]) == (1.5, 2.5, -0.4)
+
+
+def _velocity(vx_sp: float, vy_sp: float, vel: tuple[float, float, float] = (0.0, 0.0, 0.0), z: float = 1.0,
+              z_sp: float = 1.0, yaw_sp: float = 0.0) -> np.ndarray:
+    s = hovering(CP, z=z_sp, yaw=yaw_sp)
+    s[L.S_VX_SP], s[L.S_VY_SP] = vx_sp, vy_sp
+    cascade.velocity_loop(CP, s, z, *vel)
+    return s
+
+
+def test_velocity_error_tilts_towards_it() -> None:
+    """Small error: acceleration kp e, pitch atan(a_fwd / g) nose down for +x, roll for +y is negative (FLU)."""
+    kp = CP[L.C_KP_VXY]
+    s = _velocity(0.2, 0.0)
+    assert s[L.S_PITCH_SP] == pytest.approx(math.atan2(kp * 0.2, G), rel=1e-12) and s[L.S_ROLL_SP] == 0.0
+    np.testing.assert_allclose(s[L.S_I_VX], 0.2 * CP[L.C_P_VEL])  # integrates while unsaturated
+    s = _velocity(0.0, 0.2)
+    assert s[L.S_ROLL_SP] == pytest.approx(-math.atan2(kp * 0.2, G), rel=1e-12) and s[L.S_PITCH_SP] == 0.0
+    s = _velocity(0.0, 0.0, vel=(0.2, 0.0, 0.0))  # moving forward with a zero setpoint: brake (nose up)
+    assert s[L.S_PITCH_SP] < 0.0
+    # Commanded heading 90 deg: a world-x error is to the drone's right, so it rolls right (positive).
+    s = _velocity(0.2, 0.0, yaw_sp=math.pi / 2)
+    assert s[L.S_ROLL_SP] == pytest.approx(math.atan2(kp * 0.2, G), rel=1e-9) and abs(s[L.S_PITCH_SP]) < 1e-12
+
+
+def test_acceleration_and_speed_limits_and_anti_windup() -> None:
+    amax, vmax, tilt = CP[L.C_MAX_AXY], CP[L.C_MAX_VXY], CP[L.C_MAX_TILT]
+    s = _velocity(3.0, 4.0)  # |e| = 5 m/s: saturated
+    a = math.tan(s[L.S_PITCH_SP]) * G
+    assert s[L.S_I_VX] == 0.0 and s[L.S_I_VY] == 0.0  # no integration while saturated
+    if math.atan2(amax, G) < tilt:
+        fwd = amax * 3.0 / 5.0
+        assert a == pytest.approx(fwd, rel=1e-9)
+    s = _velocity(100.0, 0.0, vel=(vmax - 0.1, 0.0, 0.0))  # the setpoint is capped at max_vel_xy
+    small = _velocity(vmax, 0.0, vel=(vmax - 0.1, 0.0, 0.0))
+    assert s[L.S_PITCH_SP] == pytest.approx(small[L.S_PITCH_SP], rel=1e-12) and s[L.S_I_VX] == small[L.S_I_VX] > 0
+    big = _velocity(0.0, 0.0, vel=(-1e3, 0.0, 0.0))
+    assert abs(big[L.S_PITCH_SP]) <= tilt + 1e-12
+
+
+def test_altitude_hold_and_its_limits() -> None:
+    m = CP[L.C_MASS]
+    low = _velocity(0.0, 0.0, z=0.9, z_sp=1.0)  # 10 cm low: climb with kp_z * 0.1 -> more force
+    vz_sp = CP[L.C_KP_Z] * 0.1
+    az = CP[L.C_KP_VZ] * vz_sp
+    assert low[L.S_FZ] == pytest.approx(m * (G + min(az, CP[L.C_MAX_AZ])), rel=1e-12)
+    np.testing.assert_allclose(low[L.S_I_VZ], vz_sp * CP[L.C_P_VEL])
+    far = _velocity(0.0, 0.0, z=-50.0, z_sp=1.0)  # far below: vz setpoint and acceleration capped
+    assert far[L.S_FZ] == pytest.approx(m * (G + CP[L.C_MAX_AZ]), rel=1e-12) and far[L.S_I_VZ] == 0.0
+    fall = _velocity(0.0, 0.0, vel=(0.0, 0.0, -CP[L.C_MAX_VZ]), z=1.0 + 1e3, z_sp=1.0)  # far above, sinking fast
+    assert fall[L.S_FZ] == pytest.approx(m * G, rel=1e-12)  # at the capped descent rate: no more push
+
+
+def _attitude(roll: float, pitch: float, yaw: float, quat: np.ndarray = LEVEL) -> np.ndarray:
+    s = hovering(CP)
+    s[L.S_ROLL_SP], s[L.S_PITCH_SP], s[L.S_YAW_SP] = roll, pitch, yaw
+    cascade.attitude_loop(CP, s, *quat)
+    return s[L.S_P_SP:L.S_R_SP + 1].copy()
+
+
+def test_attitude_errors_give_proportional_rates_with_limits() -> None:
+    kp, kpy = CP[L.C_KP_ATT_RP], CP[L.C_KP_ATT_Y]
+    np.testing.assert_allclose(_attitude(0.0, 0.0, 0.0), 0.0, atol=1e-15)
+    np.testing.assert_allclose(_attitude(0.02, 0.0, 0.0), [2 * kp * math.sin(0.01), 0, 0], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(_attitude(0.0, -0.02, 0.0), [0, -2 * kp * math.sin(0.01), 0], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(_attitude(0.0, 0.0, 0.02), [0, 0, 2 * kp * math.sin(min(kpy / kp, 1.0) * 0.01)],
+                               rtol=1e-9, atol=1e-12)
+    big = _attitude(1.0, -1.0, 3.0)
+    assert max(abs(big[0]), abs(big[1])) == pytest.approx(CP[L.C_MAX_RATE_RP])
+    assert np.all(np.abs(big[:2]) <= CP[L.C_MAX_RATE_RP])
+    assert abs(big[2]) <= CP[L.C_MAX_RATE_Y] + 1e-12
+    # Already at the setpoint attitude (roll 0.3, yaw 1.0): no rate demanded.
+    q = cascade.qmul(math.cos(0.5), 0.0, 0.0, math.sin(0.5), math.cos(0.15), math.sin(0.15), 0.0, 0.0)
+    np.testing.assert_allclose(_attitude(0.3, 0.0, 1.0, np.array(q)), 0.0, atol=1e-12)
+
+
+def test_upside_down_still_gives_a_finite_rate_demand() -> None:
+    flipped = np.array([0.0, 1.0, 0.0, 0.0])  # rolled by 180 deg: thrust axes opposite
+    rates = _attitude(0.0, 0.0, 0.0, flipped)
+    assert np.all(np.isfinite(rates)) and abs(rates[0]) == pytest.approx(CP[L.C_MAX_RATE_RP])
+
+
+def test_loops_run_at_their_own_rates_from_simulation_time() -> None:
+    s = hovering(CP)
+    pos, vel, omega = np.array([0.0, 0.0, 1.0]), np.zeros(3), np.zeros(3)
+    counts = {"vel": 0, "att": 0, "rate": 0}
+    last = {"vel": s[L.S_T_VEL], "att": s[L.S_T_ATT], "rate": s[L.S_T_RATE]}
+    dt = CP[L.C_P_RATE]
+    n = round(0.1 / dt)
+    for k in range(n):
+        for _ in range(2):  # a second call at the same time (mj_forward) runs nothing more
+            cascade.update(CP, s, k * dt, pos, LEVEL, vel, omega)
+        for name, idx in (("vel", L.S_T_VEL), ("att", L.S_T_ATT), ("rate", L.S_T_RATE)):
+            if s[idx] != last[name]:
+                counts[name] += 1
+                last[name] = s[idx]
+    assert counts["rate"] == n
+    assert counts["att"] == round(0.1 / CP[L.C_P_ATT])
+    assert counts["vel"] == round(0.1 / CP[L.C_P_VEL]) == s[L.S_NVEL]
+    assert s[L.S_T_VEL] == pytest.approx(0.1, abs=1e-9)  # the next velocity update is due at t = 0.1 s
+
+
+def test_update_initialises_on_the_first_call() -> None:
+    s = np.zeros(L.STATE_SIZE)
+    yaw = 0.8
+    quat = np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
+    cascade.update(CP, s, 5.0, np.array([1.0, 2.0, 0.5]), quat, np.zeros(3), np.zeros(3))
+    assert s[L.S_INIT] == 1.0 and s[L.S_YAW_SP] == pytest.approx(yaw) and s[L.S_Z_SP] == CP[L.C_DEFAULT_ALT]
+    assert s[L.S_NVEL] == 1.0 and s[L.S_T_VEL] == pytest.approx(5.0 + CP[L.C_P_VEL])
+
+
+def test_rate_loop_integrator_is_clamped_and_derivative_acts_on_the_measurement() -> None:
+    s = hovering(CP)
+    s[L.S_P_SP] = 1e4
+    for _ in range(5):
+        cascade.rate_loop(CP, s, 0.0, 0.0, 0.0, 0.0, 0.0)
+    assert s[L.S_I_P] == CP[L.C_MAX_RATE_I]
+    s = hovering(CP)
+    s[L.S_P_SP] = 0.1
+    cascade.rate_loop(CP, s, 0.0, 0.0, 0.05, 0.0, 0.0)  # measured p jumped from 0 to 0.05: derivative kick
+    assert s[L.S_P_PREV] == 0.05 and s[L.S_I_P] == pytest.approx(0.05 * CP[L.C_P_RATE])
+    kp, ki, kd = CP[L.C_KP_RATE], CP[L.C_KI_RATE], CP[L.C_KD_RATE]
+    acc = kp * 0.05 + ki * 0.05 * CP[L.C_P_RATE] - kd * 0.05 / CP[L.C_P_RATE]
+    want = CP[L.C_JXX] * acc / (4 * CP[L.C_ARM])
+    room = min(s[L.S_MT], CP[L.C_KF] * CP[L.C_WMAX] ** 2 - s[L.S_MT])
+    assert s[L.S_MR] == pytest.approx(want if abs(want) <= room else math.copysign(room, want), rel=1e-9)
