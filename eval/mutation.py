@@ -80,6 +80,8 @@ def main() -> None:
     ap.add_argument("--children", type=int, default=2, help="parallel mutant runs (default 2)")
     ap.add_argument("--json", type=Path, help="write the counts and survivors here")
     ap.add_argument("--keep", type=Path, help="work in this directory (kept) instead of a temporary one")
+    ap.add_argument("--keep-jit", action="store_true",
+                    help="leave @register_jitable in place (mutmut then skips every controller function)")
     args = ap.parse_args()
     spec = TARGETS[args.target]
     work = args.keep or Path(tempfile.mkdtemp(prefix=f"mutmut-{args.target}-"))
@@ -87,7 +89,7 @@ def main() -> None:
         raise SystemExit(f"{work} is not empty")
     work.mkdir(parents=True, exist_ok=True)
     _snapshot(args.rev, work)
-    for name in spec.get("strip", []):
+    for name in [] if args.keep_jit else spec.get("strip", []):
         _strip_jit(work / name)
     tests = [t for t in spec["tests"] if (work / t).is_file()]
     if not tests:

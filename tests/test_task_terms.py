@@ -1,0 +1,133 @@
+"""The task's pure functions (drone_nav.task): observation, ranges, zones, outcome priority, and the exact value
+of each reward term and its weight. Only the terms named here are checked, so new terms can be added."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from drone_nav import task
+from drone_nav.config.env import EnvConfig, RewardConfig
+
+CFG = EnvConfig()
+
+
+def test_observation_layout_and_dtype() -> None:
+    pos = np.array([[1.0, 2.0, 1.0], [-3.0, 0.5, 2.0]])
+    vel = np.array([[0.5, -0.25, 9.0], [1.0, 2.0, -9.0]])
+    goal = np.array([[10.0, 10.0, 1.0], [0.0, 0.0, 1.0]])
+    obs = task.observation(CFG, pos, vel, goal, None)
+    assert obs.dtype == np.float32 and obs.shape == (2, 4)
+    np.testing.assert_array_equal(obs, np.array([[9.0, 8.0, 0.5, -0.25], [3.0, -0.5, 1.0, 2.0]], np.float32))
+    ranger = EnvConfig(obs_mode="ranger", n_rays=3)
+    ranges = np.array([[0.1, 0.5, 1.0], [1.0, 1.0, 0.0]], np.float32)
+    out = task.observation(ranger, pos, vel, goal, ranges)
+    np.testing.assert_array_equal(out[:, 4:], ranges)
+    np.testing.assert_array_equal(out[:, :4], obs)
+    with pytest.raises(ValueError, match="ranger observations need ranges"):
+        task.observation(ranger, pos, vel, goal, None)
+
+
+def test_ray_directions_start_at_x_counter_clockwise() -> None:
+    d = task.ray_directions(4)
+    np.testing.assert_allclose(d, [[1, 0, 0], [0, 1, 0], [-1, 0, 0], [0, -1, 0]], atol=1e-15)
+    d = task.ray_directions(36)
+    np.testing.assert_allclose(np.linalg.norm(d, axis=1), 1.0)
+    np.testing.assert_allclose(math.atan2(d[1, 1], d[1, 0]), 2 * math.pi / 36)
+
+
+def test_normalised_ranges_cap_misses_and_far_hits_at_one() -> None:
+    r = task.normalise_ranges(np.array([[-1.0, 0.0, 2.5, 5.0, 7.0]]), 5.0)
+    assert r.dtype == np.float32
+    np.testing.assert_allclose(r, [[1.0, 0.0, 0.5, 1.0, 1.0]])
+
+
+def test_zone_count_counts_each_containing_zone_inclusive() -> None:
+    pts = np.array([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0], [1.0001, 0.0]])
+    zones = ((0.0, 0.0, 1.0), (2.0, 0.0, 1.0))
+    np.testing.assert_array_equal(task.zone_count(pts, zones), [1, 2, 1, 1])
+    np.testing.assert_array_equal(task.zone_count(pts, ()), [0, 0, 0, 0])
+
+
+def _outcome(cfg: EnvConfig, pos: list[float], contact: bool = False, steps: int = 0,
+             vel: list[float] | None = None) -> int:
+    p = np.array([pos], dtype=float)
+    return int(task.outcome(cfg, p, np.array([[10.0, 10.0, 1.0]]), np.array([0.5]), np.array([[-2.0, -2.0, 14.0, 14.0]]),
+                            np.array([contact]), np.array([steps]), None if vel is None else np.array([vel]))[0])
+
+
+def test_outcome_codes_and_their_priority() -> None:
+    c = CFG
+    T = c.max_episode_steps
+    assert _outcome(c, [5, 5, 1]) == task.RUNNING
+    assert _outcome(c, [5, 5, 1], steps=T - 1) == task.RUNNING
+    assert _outcome(c, [5, 5, 1], steps=T) == task.TIMEOUT
+    assert _outcome(c, [10.5, 10, 1]) == task.ARRIVED  # on the goal circle: arrived (inclusive)
+    assert _outcome(c, [10.51, 10, 1]) == task.RUNNING
+    assert _outcome(c, [10, 10, 1], steps=T) == task.ARRIVED  # arrival beats timeout
+    for p in ([-2.01, 5, 1], [14.01, 5, 1], [5, -2.01, 1], [5, 14.01, 1], [5, 5, c.max_altitude + 0.01]):
+        assert _outcome(c, p) == task.OUT_OF_BOUNDS, p
+    for p in ([-2.0, 5, 1], [14.0, 5, 1], [5, -2.0, 1], [5, 14.0, 1], [5, 5, c.max_altitude]):
+        assert _outcome(c, p) == task.RUNNING, p  # the arena's edges are inside
+    assert _outcome(c, [5, 5, 1], contact=True) == task.COLLISION
+    assert _outcome(c, [5, 5, c.min_altitude - 0.01]) == task.COLLISION  # too low counts as hitting the floor
+    assert _outcome(c, [5, 5, c.min_altitude]) == task.RUNNING
+    assert _outcome(c, [15, 5, 1], contact=True) == task.COLLISION  # collision beats leaving
+    assert _outcome(c, [10, 10, 1], contact=True) == task.COLLISION  # and arrival
+    assert task.OUTCOMES[task.ARRIVED] == "arrived" and task.OUTCOMES[task.TIMEOUT] == "timeout"
+
+
+def test_arrival_with_arrive_speed_means_stopping() -> None:
+    c = EnvConfig(arrive_speed=0.5)
+    assert _outcome(c, [10, 10, 1], vel=[0.3, 0.4, 5.0]) == task.ARRIVED  # |v_xy| = 0.5: inclusive
+    assert _outcome(c, [10, 10, 1], vel=[0.4, 0.4, 0.0]) == task.RUNNING
+    with pytest.raises(ValueError, match="arrive_speed"):
+        _outcome(c, [10, 10, 1])
+
+
+def _terms(cfg: EnvConfig, **kw: object) -> dict[str, np.ndarray]:
+    args = {"dist_prev": np.array([5.0, 5.0]), "dist": np.array([4.5, 5.2]), "u": np.array([3.0, 12.0]),
+            "u_prev": np.array([1.0, 13.0]), "pos_xy": np.array([[0.0, 0.0], [5.0, 5.0]]),
+            "code": np.array([task.RUNNING, task.RUNNING])}
+    args.update(kw)
+    return task.reward_terms(cfg, **args)  # type: ignore[arg-type]
+
+
+def test_reward_term_values() -> None:
+    c = EnvConfig(speed_limit=10.0, keep_out=((0.0, 0.0, 1.0),), points_of_interest=((5.0, 5.0, 1.0), (5, 5.5, 1)))
+    t = _terms(c)
+    np.testing.assert_allclose(t["progress"], [0.5, -0.2])              # Dis_{t-1} - Dis_t
+    np.testing.assert_allclose(t["energy"], [9.0 - 1.0, 169.0 - 144.0])  # |U_t^2 - U_{t-1}^2|, not |U_t - U_{t-1}|
+    np.testing.assert_allclose(t["over_speed"], [0.0, 2.0])              # max(0, U_t - Max_speed)
+    np.testing.assert_allclose(t["soft"], [-1.0, 2.0])                   # points of interest - keep-out zones
+    np.testing.assert_allclose(t["proximity"], [0.0, 0.0])               # no clearance given
+    np.testing.assert_allclose(t["symbol"], [0.0, 0.0])
+    codes = np.array([task.ARRIVED, task.COLLISION])
+    np.testing.assert_allclose(_terms(c, code=codes)["symbol"], [1.0, -1.0])
+    codes = np.array([task.OUT_OF_BOUNDS, task.TIMEOUT])
+    np.testing.assert_allclose(_terms(c, code=codes)["symbol"], [-1.0, 0.0])  # a timeout is neither
+    safe = c.reward.safe_distance
+    t = _terms(c, clearance=np.array([0.25 * safe, 2.0 * safe]))
+    np.testing.assert_allclose(t["proximity"], [0.75, 0.0])
+    np.testing.assert_allclose(_terms(c, clearance=np.array([-1.0, safe]))["proximity"], [1.0, 0.0])  # clipped
+
+
+def test_weighted_terms_sign_and_scale() -> None:
+    w = RewardConfig(progress=1.5, energy=0.01, over_speed=0.3, collide=4.0, arrive=25.0, soft=0.2, proximity=0.7)
+    c = EnvConfig(reward=w)
+    raw = {**_terms(c),  # whatever other terms the task has, then the ones checked here
+           "progress": np.array([0.5, -0.2]), "energy": np.array([8.0, 25.0]), "over_speed": np.array([0.0, 2.0]),
+           "symbol": np.array([1.0, -1.0]), "soft": np.array([-1.0, 2.0]), "proximity": np.array([0.75, 0.0])}
+    out = task.weighted(c, raw)
+    np.testing.assert_allclose(out["progress"], [0.75, -0.3])
+    np.testing.assert_allclose(out["energy"], [-0.08, -0.25])
+    np.testing.assert_allclose(out["over_speed"], [0.0, -0.6])
+    np.testing.assert_allclose(out["symbol"], [25.0, -4.0])  # arrival bonus, collision penalty
+    np.testing.assert_allclose(out["soft"], [-0.2, 0.4])
+    np.testing.assert_allclose(out["proximity"], [-0.525, 0.0])
+    zero = task.weighted(c, {**raw, "symbol": np.array([0.0, 0.0])})
+    np.testing.assert_allclose(zero["symbol"], [0.0, 0.0])
+    for name in ("progress", "energy", "over_speed", "symbol", "soft", "proximity"):
+        assert name in task.REWARD_TERMS
