@@ -111,28 +111,22 @@ def main() -> None:
     per_file: dict[str, dict[str, int]] = {}
     survivors: list[str] = []
     for line in res.stdout.splitlines():
-        m = re.match(r"\s*(\S+?)__mutmut_\d+: (.+)$", line.strip()) or re.match(r"\s*(\S+): (.+)$", line.strip())
-        if not m or ": " not in line:
+        if "__mutmut_" not in line or ": " not in line:
             continue
-        name, status = line.strip().split(": ", 1)
-        module = name.split(".x")[0].split("ǁ")[0].rsplit(".", 1)[0] if "." in name else name
-        module = name.split(".")[0:3]
-        key = ".".join(p for p in module if not p.startswith("x")) or name
-        d = per_file.setdefault(key, {})
+        name, status = line.strip().rsplit(": ", 1)
+        module = name.split(".x")[0]  # e.g. drone_nav.control.cascade.x_rate_loop__mutmut_7
+        d = per_file.setdefault(module, {})
         d[status] = d.get(status, 0) + 1
-        if status == "survived":
-            survivors.append(name)
-    total = {"killed": 0, "survived": 0}
-    for key, d in sorted(per_file.items()):
-        k, s = d.get("killed", 0), d.get("survived", 0)
-        other = {st: n for st, n in d.items() if st not in ("killed", "survived")}
-        total["killed"] += k
-        total["survived"] += s
-        score = 100.0 * k / (k + s) if k + s else float("nan")
-        print(f"{key}: killed {k}, survived {s}, score {score:.1f} %" + (f", other {other}" if other else ""))
-    k, s = total["killed"], total["survived"]
-    print(f"all: killed {k}, survived {s}, score {100.0 * k / max(k + s, 1):.1f} %")
-    print("survivors:", *survivors, sep="\n  ")
+        if status != "killed":
+            survivors.append(f"{name}: {status}")
+    # Score = killed / all mutants: a mutant no selected test reaches ("no tests") counts as not killed.
+    tk = tn = 0
+    for module, d in sorted(per_file.items()):
+        k, n = d.get("killed", 0) + d.get("timeout", 0), sum(d.values())
+        tk, tn = tk + k, tn + n
+        print(f"{module}: {k} of {n} killed, score {100.0 * k / max(n, 1):.1f} % ({dict(sorted(d.items()))})")
+    print(f"all: {tk} of {tn} killed, score {100.0 * tk / max(tn, 1):.1f} %")
+    print("not killed:", *survivors, sep="\n  ")
     if args.json is not None:
         args.json.write_text(json.dumps({"target": args.target, "rev": args.rev, "per_module": per_file,
                                          "survivors": survivors, "work": str(work)}, indent=2))

@@ -54,8 +54,9 @@ def test_zone_count_counts_each_containing_zone_inclusive() -> None:
 def _outcome(cfg: EnvConfig, pos: list[float], contact: bool = False, steps: int = 0,
              vel: list[float] | None = None) -> int:
     p = np.array([pos], dtype=float)
-    return int(task.outcome(cfg, p, np.array([[10.0, 10.0, 1.0]]), np.array([0.5]), np.array([[-2.0, -2.0, 14.0, 14.0]]),
-                            np.array([contact]), np.array([steps]), None if vel is None else np.array([vel]))[0])
+    bounds = np.array([[-2.0, -2.0, 14.0, 14.0]])
+    return int(task.outcome(cfg, p, np.array([[10.0, 10.0, 1.0]]), np.array([0.5]), bounds, np.array([contact]),
+                            np.array([steps]), None if vel is None else np.array([vel]))[0])
 
 
 def test_outcome_codes_and_their_priority() -> None:
