@@ -137,3 +137,48 @@ def test_eval_json_fields(tmp_path: Path) -> None:
     assert w["accel_bound_s"] >= w["min_time_bound_s"] - 1e-9 or w["accel_bound_s"] > 0
     assert len(w["episodes_detail"]) == 2
     assert doc["overall"]["episodes"] == 2 and doc["overall"]["success_rate"] == 1.0
+
+
+def test_gl_probe_names_the_missing_library_and_its_package() -> None:
+    from drone_nav import gl
+
+    fake = {"osmesa": ("NoSuchOSMesaLib", "libnosuchosmesa.so.8", "libosmesa6")}
+    reason = gl.probe("osmesa", fake)
+    assert reason is not None and "apt-get install -y libosmesa6" in reason and "\n" not in reason
+    assert gl.probe("egl") is None  # installed here (the render tests need it)
+    assert "not a backend" in (gl.probe("vulkan") or "")
+    assert "disabled" in (gl.probe("off") or "")
+
+
+def test_training_runs_with_an_unusable_gl_backend(tmp_path: Path) -> None:
+    from conftest import tiny_preset
+
+    preset = tmp_path / "tiny.toml"
+    preset.write_text(tiny_preset(epochs=1, total_frames=160, eval_episodes=2))
+    env = {**os.environ, "MUJOCO_GL": "nosuchgl"}
+    out = subprocess.run([sys.executable, "-m", "drone_nav.train", "--preset-file", str(preset), "--run-dir",
+                          str(tmp_path / "run"), "--no-progress"], cwd=REPO, env=env, capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert (tmp_path / "run" / "checkpoints" / "latest.pt").is_file()
+
+
+def test_hand_edited_checkpoint_is_one_checkpoint_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import torch
+    from conftest import tiny_preset
+
+    from drone_nav.rl.checkpoint import load_checkpoint, save_checkpoint
+    from drone_nav.train import main as train_main
+
+    preset = tmp_path / "tiny.toml"
+    preset.write_text(tiny_preset(epochs=1, total_frames=160, eval_episodes=2))
+    train_main(["--preset-file", str(preset), "--run-dir", str(tmp_path / "run"), "--no-progress"])
+    ck = tmp_path / "run" / "checkpoints" / "latest.pt"
+    state = load_checkpoint(ck)
+    key = next(k for k in state["actor"] if k.endswith("weight"))
+    save_checkpoint(ck, dict(state, actor={**state["actor"], key: torch.zeros(2, 2)}))
+    err = _refused(capsys, "--checkpoint", str(ck), "--episodes", "1")
+    assert f"--checkpoint: checkpoint {ck} does not fit its own config" in err and "size mismatch" in err
+    save_checkpoint(ck, dict(state, config={k: v for k, v in state["config"].items() if k != "env"}))
+    err = _refused(capsys, "--checkpoint", str(ck), "--episodes", "1")
+    assert "config lacks the ['env'] tables" in err
