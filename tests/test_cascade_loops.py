@@ -170,3 +170,114 @@ def test_rate_loop_integrator_is_clamped_and_derivative_acts_on_the_measurement(
     want = CP[L.C_JXX] * acc / (4 * CP[L.C_ARM])
     room = min(s[L.S_MT], CP[L.C_KF] * CP[L.C_WMAX] ** 2 - s[L.S_MT])
     assert s[L.S_MR] == pytest.approx(want if abs(want) <= room else math.copysign(room, want), rel=1e-9)
+
+
+def test_velocity_loop_integrates_and_uses_its_integrators_on_both_axes() -> None:
+    kp, ki, dt = CP[L.C_KP_VXY], CP[L.C_KI_VXY], CP[L.C_P_VEL]
+    s = hovering(CP, yaw=0.4)
+    s[L.S_VX_SP], s[L.S_VY_SP] = 0.1, -0.15
+    s[L.S_I_VX], s[L.S_I_VY], s[L.S_I_VZ] = 0.02, -0.03, 0.01
+    vel = (0.02, 0.01, -0.01)
+    cascade.velocity_loop(CP, s, 1.0, *vel)
+    ex, ey = 0.1 - vel[0], -0.15 - vel[1]
+    ax, ay = kp * ex + ki * 0.02, kp * ey + ki * -0.03
+    c, sn = math.cos(0.4), math.sin(0.4)
+    a_fwd, a_left = c * ax + sn * ay, -sn * ax + c * ay
+    vz_sp = 0.0
+    az = CP[L.C_KP_VZ] * (vz_sp - vel[2]) + CP[L.C_KI_VZ] * 0.01
+    gz = G + az
+    assert s[L.S_PITCH_SP] == pytest.approx(math.atan2(a_fwd, gz), rel=1e-12)
+    assert s[L.S_ROLL_SP] == pytest.approx(-math.atan2(a_left, math.hypot(a_fwd, gz)), rel=1e-12)
+    assert s[L.S_FZ] == pytest.approx(CP[L.C_MASS] * gz, rel=1e-12)
+    np.testing.assert_allclose([s[L.S_I_VX], s[L.S_I_VY], s[L.S_I_VZ]],
+                               [0.02 + ex * dt, -0.03 + ey * dt, 0.01 + (vz_sp - vel[2]) * dt], rtol=1e-12)
+
+
+def test_speed_and_acceleration_limits_act_on_the_vector() -> None:
+    vmax, amax = CP[L.C_MAX_VXY], CP[L.C_MAX_AXY]
+    s = _velocity(0.0, 100.0, vel=(0.0, vmax - 0.05, 0.0))  # +y setpoint far above the limit
+    ref = _velocity(0.0, vmax, vel=(0.0, vmax - 0.05, 0.0))
+    assert s[L.S_ROLL_SP] == pytest.approx(ref[L.S_ROLL_SP], rel=1e-12) and s[L.S_I_VY] == ref[L.S_I_VY] > 0
+    d = _velocity(-60.0, 80.0, vel=(0.0, 0.0, 0.0))  # 100 m/s diagonal: capped to vmax along (-0.6, 0.8)
+    r = _velocity(-0.6 * vmax, 0.8 * vmax, vel=(0.0, 0.0, 0.0))
+    assert d[L.S_ROLL_SP] == pytest.approx(r[L.S_ROLL_SP], rel=1e-12)
+    assert d[L.S_PITCH_SP] == pytest.approx(r[L.S_PITCH_SP], rel=1e-12)
+    sat = _velocity(0.0, -5.0)  # saturated along -y: |a| = amax, no integration
+    a_left = -math.tan(sat[L.S_ROLL_SP]) * G  # roll = -atan(a_left / g) with no forward part
+    if math.atan2(amax, G) < CP[L.C_MAX_TILT]:
+        assert a_left == pytest.approx(-amax, rel=1e-9)
+    assert sat[L.S_I_VY] == 0.0
+
+
+def test_init_clears_the_whole_controller_memory() -> None:
+    s = np.full(L.STATE_SIZE, 7.0)
+    s[L.S_SP_VALID] = 1.0
+    cascade.init(CP, s, 0.0, 1.0, 0.0)
+    for i in range(L.S_I_VX, L.S_MY + 1):
+        if i not in (L.S_FZ, L.S_MT):
+            assert s[i] == 0.0, i
+    assert s[L.S_MT] == pytest.approx(0.25 * CP[L.C_MASS] * G)
+
+
+def _q(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    qy = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+    qp = (math.cos(pitch / 2), 0.0, math.sin(pitch / 2), 0.0)
+    qr = (math.cos(roll / 2), math.sin(roll / 2), 0.0, 0.0)
+    return np.array(cascade.qmul(*cascade.qmul(*qy, *qp), *qr))  # ZYX
+
+
+@pytest.mark.parametrize(("roll", "pitch", "yaw"), [(0.3, -0.2, 1.0), (-0.4, 0.35, -2.5), (0.1, 0.5, 3.0)])
+def test_attitude_at_its_setpoint_demands_nothing_and_either_quaternion_sign_agrees(
+        roll: float, pitch: float, yaw: float) -> None:
+    q = _q(roll, pitch, yaw)
+    np.testing.assert_allclose(_attitude(roll, pitch, yaw, q), 0.0, atol=1e-9)
+    off = _q(roll + 0.02, pitch - 0.01, yaw + 0.03)  # a small error: the same rates from q and -q
+    np.testing.assert_allclose(_attitude(roll, pitch, yaw, -off), _attitude(roll, pitch, yaw, off), atol=1e-12)
+    assert np.abs(_attitude(roll, pitch, yaw, off)).max() > 0.01
+
+
+def test_small_tilt_error_in_the_body_frame_at_any_heading() -> None:
+    kp = CP[L.C_KP_ATT_RP]
+    for yaw in (0.0, 1.2, -2.0):
+        rates = _attitude(0.02, 0.0, yaw, _q(0.0, 0.0, yaw))  # at the heading, rolled 0.02 short
+        np.testing.assert_allclose(rates, [2 * kp * math.sin(0.01), 0.0, 0.0], atol=1e-9)
+        rates = _attitude(0.0, 0.02, yaw, _q(0.0, 0.0, yaw))
+        np.testing.assert_allclose(rates, [0.0, 2 * kp * math.sin(0.01), 0.0], atol=1e-9)
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.9])
+def test_upside_down_turns_about_the_body_x_axis(yaw: float) -> None:
+    flipped = np.array(cascade.qmul(math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2), 0.0, 1.0, 0.0, 0.0))
+    rates = _attitude(0.0, 0.0, yaw, flipped)
+    assert abs(rates[0]) == pytest.approx(CP[L.C_MAX_RATE_RP]) and abs(rates[1]) < 1e-9
+
+
+def test_update_runs_the_loops_with_its_arguments_in_order() -> None:
+    """update() at a time when every loop is due equals calling the three loops by hand with the unpacked
+    state (tilted, moving and rotating, so a swapped argument shows)."""
+    pos, vel, omega = np.array([1.0, 2.0, 0.8]), np.array([0.3, -0.4, 0.1]), np.array([0.2, -0.1, 0.05])
+    quat = _q(0.1, -0.15, 0.4)
+    a = hovering(CP, t=0.0)
+    b = a.copy()
+    cascade.update(CP, a, 0.0, pos, quat, vel, omega)
+    cascade.velocity_loop(CP, b, pos[2], *vel)
+    cascade.attitude_loop(CP, b, *quat)
+    cascade.rate_loop(CP, b, quat[1], quat[2], *omega)
+    for idx in (L.S_T_VEL, L.S_T_ATT, L.S_T_RATE):
+        b[idx] = a[idx]
+    np.testing.assert_array_equal(a, b)
+    assert a[L.S_T_RATE] == pytest.approx(CP[L.C_P_RATE]) and a[L.S_T_ATT] == pytest.approx(CP[L.C_P_ATT])
+
+
+def test_schedule_holds_with_accumulated_float_time() -> None:
+    """MuJoCo's time is a running sum of the timestep: loops still run exactly at their rates."""
+    s = hovering(CP)
+    pos, vel, omega = np.array([0.0, 0.0, 1.0]), np.zeros(3), np.zeros(3)
+    t, att = 0.0, 0
+    last = s[L.S_T_ATT]
+    for _ in range(1000):
+        cascade.update(CP, s, t, pos, LEVEL, vel, omega)
+        if s[L.S_T_ATT] != last:
+            att, last = att + 1, s[L.S_T_ATT]
+        t += CP[L.C_P_RATE]
+    assert att == round(1.0 / CP[L.C_P_ATT]) and s[L.S_NVEL] == round(1.0 / CP[L.C_P_VEL])

@@ -130,3 +130,72 @@ def test_rotor_speed_setpoints_stay_in_range() -> None:
         s, _ = _rates(*rng.normal(0.0, 30.0, 3), fz=rng.uniform(-10.0, 60.0))
         w = s[L.S_WSP:L.S_WSP + 4]
         assert np.all(w >= 0.0) and np.all(w <= CP[L.C_WMAX])
+
+
+def test_gyroscopic_terms_and_tilt_compensation_in_both_axes() -> None:
+    """With the drone already rotating (p, q, r) the moments include omega x J omega; the collective is divided
+    by R33 = 1 - 2 (qx^2 + qy^2) of a combined roll and pitch."""
+    s = hovering(CP)
+    sp = np.array([0.3, -0.2, 0.0])
+    om = np.array([0.25, 0.15, -0.004])
+    s[L.S_P_SP:L.S_R_SP + 1] = sp
+    s[L.S_P_PREV:L.S_R_PREV + 1] = om  # no derivative kick
+    q = np.array(cascade.qmul(math.cos(0.1), math.sin(0.1), 0.0, 0.0, math.cos(0.15), 0.0, math.sin(0.15), 0.0))
+    cascade.rate_loop(CP, s, q[1], q[2], *om)
+    dt = CP[L.C_P_RATE]
+    e = sp - om
+    acc = CP[L.C_KP_RATE:L.C_KP_RATE + 3] * e + CP[L.C_KI_RATE:L.C_KI_RATE + 3] * e * dt
+    want = J * acc + np.cross(om, J * om)
+    got = moments(RP, CP, thrusts(CP, s))
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
+    r33 = 1.0 - 2.0 * (q[1] ** 2 + q[2] ** 2)
+    np.testing.assert_allclose(thrusts(CP, s).sum(), CP[L.C_MASS] * CP[L.C_G] / r33, rtol=1e-9)
+
+
+def test_derivative_acts_on_each_axis_measurement() -> None:
+    s = hovering(CP)
+    prev = np.array([0.1, -0.2, 0.003])
+    now = np.array([0.102, -0.203, 0.0025])
+    s[L.S_P_PREV:L.S_R_PREV + 1] = prev
+    cascade.rate_loop(CP, s, 0.0, 0.0, *now)
+    np.testing.assert_array_equal(s[L.S_P_PREV:L.S_R_PREV + 1], now)
+    dt = CP[L.C_P_RATE]
+    e = -now
+    acc = (CP[L.C_KP_RATE:L.C_KP_RATE + 3] * e + CP[L.C_KI_RATE:L.C_KI_RATE + 3] * e * dt
+           - CP[L.C_KD_RATE:L.C_KD_RATE + 3] * (now - prev) / dt)
+    want = J * acc + np.cross(now, J * now)
+    np.testing.assert_allclose([s[L.S_MR], s[L.S_MP]], want[:2] / (4 * CP[L.C_ARM]), rtol=1e-9)
+    np.testing.assert_allclose(s[L.S_MY], want[2] / (4 * CP[L.C_KM]), rtol=1e-9)
+
+
+def test_just_below_the_tilt_limit_is_not_an_upset() -> None:
+    lim = CP[L.C_MAX_TILT]
+    for tilt in (lim - 0.05, lim - 0.01):
+        q = np.array([math.cos(tilt / 2), math.sin(tilt / 2), 0.0, 0.0])
+        s, _ = _rates(-30.0, 0.0, 0.0, fz=4 * (FMAX - RESERVE), quat=q)
+        np.testing.assert_allclose(s[L.S_MT], FMAX - RESERVE, rtol=1e-9)
+    # Past the limit with roll and pitch demands: the reserve is |MR| + |MP| of the demand.
+    q = np.array([math.cos(0.5 * (lim + 0.2)), 0.0, math.sin(0.5 * (lim + 0.2)), 0.0])
+    s, want = _rates(-3.0, 2.0, 0.0, fz=4 * (FMAX - RESERVE), quat=q)
+    need = abs(want[0]) / (4 * CP[L.C_ARM]) + abs(want[1]) / (4 * CP[L.C_ARM])
+    np.testing.assert_allclose(s[L.S_MT], FMAX - max(RESERVE, min(need, 0.5 * FMAX)), rtol=1e-9)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_yaw_is_scaled_by_the_largest_factor_that_fits(seed: int) -> None:
+    """Random demands: every rotor within [0, f_max]; yaw keeps its sign and, when cut, is cut only as far as
+    needed (some rotor then sits exactly on 0 or f_max); roll/pitch are never cut for yaw's sake."""
+    rng = np.random.default_rng(seed)
+    cut = 0
+    for _ in range(300):
+        sp = rng.normal(0.0, [3.0, 3.0, 40.0])
+        s, want = _rates(*sp, fz=rng.uniform(0.0, 4 * FMAX))
+        f = thrusts(CP, s)
+        assert np.all(f >= 0.0) and np.all(f <= FMAX * (1 + 1e-12))
+        my_want = want[2] / (4 * CP[L.C_KM])
+        assert s[L.S_MY] * my_want >= 0.0 and abs(s[L.S_MY]) <= abs(my_want) + 1e-12
+        if abs(s[L.S_MY]) < abs(my_want) - 1e-9:
+            cut += 1
+            gap = np.minimum(f, FMAX - f).min()
+            assert gap < 1e-9 * FMAX, (sp, f)
+    assert cut > 50  # the property was exercised

@@ -126,3 +126,46 @@ def test_physics_step_advances_controls_applies_and_latches_contact() -> None:
     assert s[L.S_CONTACT] == 1.0
     physics_step(RP, CP, s, 0.002, pos, LEVEL, vel, omega, 0, thrust, wrench)
     assert s[L.S_CONTACT] == 1.0  # latched until reset
+
+
+def _reference_wrench(w: np.ndarray, quat: np.ndarray, vel: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """The docstring's model written independently: scipy's rotation, numpy cross products."""
+    from scipy.spatial.transform import Rotation
+
+    rot = Rotation.from_quat([quat[1], quat[2], quat[3], quat[0]]).as_matrix()  # body -> world
+    vb = rot.T @ vel
+    hub = RP[L.R_HUB:L.R_HUB + 12].reshape(4, 3)
+    force, torque = np.zeros(3), np.zeros(3)
+    for i in range(4):
+        vp = vb + np.cross(omega, hub[i])
+        vp[2] = 0.0  # in the rotor plane
+        d = -abs(w[i]) * AF.rotor_drag * vp
+        force += d
+        torque += np.cross(hub[i], d) - abs(w[i]) * AF.rolling_moment * vp
+    return np.concatenate([rot @ force, rot @ torque])
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_drag_wrench_matches_an_independent_implementation(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    quat = rng.normal(size=4)
+    quat /= np.linalg.norm(quat)
+    w = rng.uniform(200.0, 800.0, 4)
+    vel, omega = rng.normal(0.0, 3.0, 3), rng.normal(0.0, 2.0, 3)
+    thrust, wrench = _forces(w, quat, vel, omega)
+    np.testing.assert_allclose(wrench, _reference_wrench(w, quat, vel, omega), rtol=1e-10, atol=1e-13)
+    np.testing.assert_allclose(thrust, AF.kf * w ** 2, rtol=1e-15)
+
+
+def test_a_held_speed_stays_and_a_single_contact_latches() -> None:
+    s = _state(np.array([500.0, 500.0, 300.0, 300.0]), np.array([500.0, 400.0, 300.0, 350.0]))
+    rotor.advance(RP, s, 0.0)  # zero elapsed time: nothing moves, the clock is set
+    np.testing.assert_array_equal(s[L.S_W:L.S_W + 4], [500.0, 500.0, 300.0, 300.0])
+    rotor.advance(RP, s, 0.003)
+    assert s[L.S_W] == 500.0 and s[L.S_W + 2] == 300.0  # at their setpoints: held exactly
+    from controller_params import hovering
+
+    s = hovering(CP)
+    physics_step(RP, CP, s, 0.0, np.array([0.0, 0.0, 1.0]), LEVEL, np.zeros(3), np.zeros(3), 1, np.zeros(4),
+                 np.zeros(6))
+    assert s[L.S_CONTACT] == 1.0  # one contact is enough
