@@ -25,5 +25,5 @@ def test_field_lists_match_the_constants_and_sizes() -> None:
                                              ("C_ATT_RESERVE", 2), ("S_WSP", 0)])
 def test_the_guard_catches_a_wrong_index(monkeypatch: pytest.MonkeyPatch, name: str, wrong: int) -> None:
     monkeypatch.setattr(L, name, wrong)
-    with pytest.raises(AssertionError, match="layout index of '.*' is "):
+    with pytest.raises(AssertionError, match=r"layout index of '.*' is "):
         L._check()
