@@ -18,7 +18,7 @@ GRAVITY = 9.81
 _IRIS = agile_envelope(AirframeConfig(), GRAVITY, ATTITUDE_RESERVE)
 
 LEGACY_ENVELOPE: dict[str, float] = {"max_acc_xy": 6.5, "max_tilt": math.radians(35.0), "kp_att_rp": 9.0,
-                                     "ki_vel_xy": 1.5, "max_rate_rp": math.radians(220.0)}
+                                     "kp_vel_xy": 3.2, "ki_vel_xy": 1.5, "max_rate_rp": math.radians(220.0)}
 """The hand-set limits and attitude gain every run before the agile envelope used (issue 13). Presets measured
 under them pin them in a ``[controller]`` table; checkpoints that carry no controller config were trained with
 them, and are flown with them."""
@@ -41,11 +41,12 @@ class ControllerConfig:
 
     max_vel_xy: float = 15.0
     """Limit on the horizontal velocity setpoint's norm, m/s."""
-    kp_vel_xy: float = 3.2
-    """Horizontal velocity P gain: acceleration setpoint per velocity error, 1/s."""
-    ki_vel_xy: float = 0.8
-    """Horizontal velocity I gain, 1/s^2 (cancels rotor drag at cruise; 1.5 before, which overshot small
-    steps by 10-15 % under the agile envelope)."""
+    kp_vel_xy: float = 2.8
+    """Horizontal velocity P gain: acceleration setpoint per velocity error, 1/s (3.2 before the agile
+    envelope)."""
+    ki_vel_xy: float = 0.6
+    """Horizontal velocity I gain, 1/s^2 (cancels rotor drag at cruise; 1.5 before, which under the agile
+    envelope overshot a 3 m/s diagonal command by 18 %)."""
     max_acc_xy: float = round(_IRIS.max_acc_xy, 2)
     """Limit on the horizontal acceleration setpoint, m/s^2 (default: the iris's envelope, 9.28;
     :mod:`drone_nav.config.envelope`)."""
