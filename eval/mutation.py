@@ -45,12 +45,14 @@ TARGETS: dict[str, dict[str, list[str]]] = {
                            "drone_nav/control/step.py", "drone_nav/control/layout.py"],
                 "tests": ["tests/test_mixer.py", "tests/test_rotor_model.py", "tests/test_cascade_loops.py",
                           "tests/test_control_layout.py"],
+                "fallback": ["tests/test_controller.py"],
                 "strip": ["drone_nav/control/cascade.py", "drone_nav/control/rotor.py", "drone_nav/control/step.py"]},
-    "task": {"source": ["drone_nav/task.py"],
-             "tests": ["tests/test_task_terms.py", "tests/test_envs.py"]},
+    "task": {"source": ["drone_nav/task.py"], "tests": ["tests/test_task_terms.py"],
+             "fallback": ["tests/test_envs.py"]},
 }
-"""Per target: files to mutate, test files that run against the mutants (those present at the revision),
-and files whose ``@register_jitable`` decorators are removed in the copy."""
+"""Per target: files to mutate, test files that run against the mutants (those present at the revision; at a
+revision without any of them, the ``fallback`` tests that then covered the module: how the "before" scores of
+docs/testing.md were measured), and files whose ``@register_jitable`` decorators are removed in the copy."""
 
 
 def _snapshot(rev: str | None, dest: Path) -> None:
@@ -93,6 +95,8 @@ def main() -> None:
     for name in [] if args.keep_jit else spec.get("strip", []):
         _strip_jit(work / name)
     tests = [t for t in spec["tests"] if (work / t).is_file()]
+    if not tests:
+        tests = [t for t in spec.get("fallback", []) if (work / t).is_file()]
     if not tests:
         raise SystemExit(f"no test files of {spec['tests']} at this revision")
     # pyproject.toml has no [tool.mutmut], so mutmut reads setup.cfg.

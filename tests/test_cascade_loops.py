@@ -281,3 +281,13 @@ def test_schedule_holds_with_accumulated_float_time() -> None:
             att, last = att + 1, s[L.S_T_ATT]
         t += CP[L.C_P_RATE]
     assert att == round(1.0 / CP[L.C_P_ATT]) and s[L.S_NVEL] == round(1.0 / CP[L.C_P_VEL])
+
+
+def test_heading_gain_above_the_tilt_gain_is_capped_at_it() -> None:
+    """kp_att_yaw > kp_att_rp: the heading part is not amplified beyond the tilt gain (weight clipped to 1)."""
+    cp = CP.copy()
+    cp[L.C_KP_ATT_Y] = 3.0 * cp[L.C_KP_ATT_RP]
+    s = hovering(cp)
+    s[L.S_YAW_SP] = 0.02
+    cascade.attitude_loop(cp, s, *LEVEL)
+    assert s[L.S_R_SP] == pytest.approx(min(2 * cp[L.C_KP_ATT_RP] * math.sin(0.01), cp[L.C_MAX_RATE_Y]), rel=1e-9)
