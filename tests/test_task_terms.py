@@ -26,7 +26,7 @@ def test_observation_layout_and_dtype() -> None:
     out = task.observation(ranger, pos, vel, goal, ranges)
     np.testing.assert_array_equal(out[:, 4:], ranges)
     np.testing.assert_array_equal(out[:, :4], obs)
-    with pytest.raises(ValueError, match="ranger observations need ranges"):
+    with pytest.raises(ValueError, match="^ranger observations need ranges$"):
         task.observation(ranger, pos, vel, goal, None)
 
 
@@ -84,8 +84,9 @@ def test_arrival_with_arrive_speed_means_stopping() -> None:
     c = EnvConfig(arrive_speed=0.5)
     assert _outcome(c, [10, 10, 1], vel=[0.3, 0.4, 5.0]) == task.ARRIVED  # |v_xy| = 0.5: inclusive
     assert _outcome(c, [10, 10, 1], vel=[0.4, 0.4, 0.0]) == task.RUNNING
-    with pytest.raises(ValueError, match="arrive_speed"):
+    with pytest.raises(ValueError, match=r"^EnvConfig\.arrive_speed is set: outcome\(\) needs the velocities$"):
         _outcome(c, [10, 10, 1])
+    assert _outcome(c, [5, 5, 1], vel=[0.0, 0.0, 0.0]) == task.RUNNING  # slow but far: not arrived
 
 
 def _terms(cfg: EnvConfig, **kw: object) -> dict[str, np.ndarray]:
@@ -132,3 +133,24 @@ def test_weighted_terms_sign_and_scale() -> None:
     np.testing.assert_allclose(zero["symbol"], [0.0, 0.0])
     for name in ("progress", "energy", "over_speed", "symbol", "soft", "proximity"):
         assert name in task.REWARD_TERMS
+
+
+def test_outcome_is_per_environment_with_asymmetric_bounds() -> None:
+    """Several environments at once, each with its own goal and bounds (xmin, ymin, xmax, ymax all different)."""
+    c = EnvConfig(arrive_speed=1.0)
+    pos = np.array([[0.5, 0.5, 1.0], [9.0, 3.0, 1.0], [-1.5, 3.0, 1.0], [3.0, 6.5, 1.0], [10.5, 3.0, 1.0],
+                    [3.0, -0.5, 1.0]])
+    n = len(pos)
+    goal = np.tile([0.5, 0.5, 1.0], (n, 1))
+    goal[1] = [9.0, 3.2, 1.0]
+    bounds = np.tile([-1.0, 0.0, 10.0, 6.0], (n, 1))
+    vel = np.zeros((n, 3))
+    vel[1] = [0.5, 0.5, 0.0]
+    vel[0] = [2.0, 0.0, 0.0]  # on its goal but too fast to count
+    got = task.outcome(c, pos, goal, np.full(n, 0.3), bounds, np.zeros(n, bool), np.zeros(n, np.int64), vel)
+    assert got.tolist() == [task.RUNNING, task.ARRIVED, task.OUT_OF_BOUNDS, task.OUT_OF_BOUNDS, task.OUT_OF_BOUNDS,
+                            task.OUT_OF_BOUNDS]
+    inside = np.array([[-0.9, 3.0, 1.0], [9.9, 3.0, 1.0], [3.0, 0.1, 1.0], [3.0, 5.9, 1.0]])
+    got = task.outcome(EnvConfig(), inside, np.tile([5.0, 3.0, 1.0], (4, 1)), np.full(4, 0.3), bounds[:4],
+                       np.zeros(4, bool), np.zeros(4, np.int64))
+    assert got.tolist() == [task.RUNNING] * 4
