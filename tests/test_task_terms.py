@@ -26,7 +26,7 @@ def test_observation_layout_and_dtype() -> None:
     out = task.observation(ranger, pos, vel, goal, ranges)
     np.testing.assert_array_equal(out[:, 4:], ranges)
     np.testing.assert_array_equal(out[:, :4], obs)
-    with pytest.raises(ValueError, match="^ranger observations need ranges$"):
+    with pytest.raises(ValueError, match=r"^ranger observations need ranges$"):
         task.observation(ranger, pos, vel, goal, None)
 
 
