@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -125,3 +126,37 @@ def test_bad_values_are_refused() -> None:
         EnvConfig(spread_starts=1.5)
     with pytest.raises(ConfigError, match="geodesic_margin"):
         EnvConfig(geodesic_margin=-1.0)
+
+
+def test_training_with_spread_starts_records_its_drone_and_evaluates_from_the_start(tmp_path: Path) -> None:
+    """A run's config carries its controller envelope and its spread-out starts; ``drone_nav.eval`` flies the
+    checkpoint on that drone, from the world's start; a checkpoint without a controller table flies the legacy
+    envelope."""
+    import json
+
+    from conftest import tiny_preset
+
+    from drone_nav.config import ControllerConfig
+    from drone_nav.eval import main as eval_main
+    from drone_nav.rl.checkpoint import load_checkpoint, save_checkpoint
+    from drone_nav.train import main as train_main
+
+    preset = tmp_path / "spread.toml"
+    preset.write_text(tiny_preset(epochs=1, total_frames=160, eval_episodes=2).replace(
+        "[env]\n", '[env]\nobs_mode = "ranger"\nn_rays = 8\nray_inflate = 0.3555\nprogress_distance = "geodesic"\n'
+        "spread_starts = 1.0\nspread_width = 1.0\n") + "[controller]\nkp_att_rp = 6.5\n")
+    run = tmp_path / "run"
+    train_main(["--preset-file", str(preset), "--run-dir", str(run), "--no-progress"])
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["controller"]["kp_att_rp"] == 6.5 and cfg["env"]["spread_starts"] == 1.0
+    ckpt = run / "checkpoints" / "latest.pt"
+    doc = eval_main(["--checkpoint", str(ckpt), "--episodes", "2", "--start-noise", "0"])
+    assert doc["meta"]["env"]["spread_starts"] == 0.0
+    assert doc["meta"]["controller"]["kp_att_rp"] == 6.5
+    # A checkpoint from before the agile envelope: no controller table -> the legacy limits.
+    state = load_checkpoint(ckpt)
+    del state["config"]["controller"]
+    old = tmp_path / "old.pt"
+    save_checkpoint(old, state)
+    doc = eval_main(["--checkpoint", str(old), "--episodes", "2"])
+    assert doc["meta"]["controller"] == ControllerConfig.from_dict(None).to_dict()

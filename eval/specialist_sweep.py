@@ -1,0 +1,137 @@
+"""Per-world specialists (issue 13, points 2-3): train one policy per world with a preset, fly it, print the table.
+
+For each world: ``python -m drone_nav.train --world-file W --target-success 0.95`` (stops at the first
+evaluation with >= 95 % deterministic success, or at the budget), then ``python -m drone_nav.eval`` of its
+best.pt beside the PID baseline and the privileged expert (100 episodes each). The table gives frames and
+wall time to 95 %, success, time to goal, and time over the acceleration-aware bound (``accel_bound_s``,
+under the run's own controller envelope).
+
+    python eval/specialist_sweep.py --suite eval/suites/paper --random 10 --out runs/sweep
+    python eval/specialist_sweep.py --world eval/suites/paper/paper-lattice.json --preset paper
+
+``--random K`` adds K freshly generated random-style worlds (seeds ``--random-seed`` + 0 .. K-1, listed in
+the table; never used to tune anything). A benchmark, not a test: each world can take minutes. The JSON
+written to ``--out``/sweep.json holds every row; an interrupted sweep skips worlds already in it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def _fresh_random(k: int, seed0: int, out: Path) -> list[Path]:
+    from drone_nav.config.world import WorldConfig
+    from drone_nav.world import generate, save_world
+
+    paths = []
+    for i in range(k):
+        seed = seed0 + i
+        w = generate(dataclasses.replace(WorldConfig(), style="random"), np.random.default_rng(seed))
+        p = out / "worlds" / f"random-{seed}.json"
+        p.parent.mkdir(parents=True, exist_ok=True)
+        save_world(w.replace(name=f"random-{seed}"), p)
+        paths.append(p)
+    return paths
+
+
+def _run(cmd: list[str]) -> str:
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    if res.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed ({res.returncode}):\n{res.stderr[-2000:]}")
+    return res.stdout
+
+
+def _summary(stdout: str) -> dict[str, Any]:
+    """The JSON summary train prints last."""
+    start = stdout.rindex("\n{") + 1 if "\n{" in stdout else stdout.index("{")
+    return json.loads(stdout[start:])
+
+
+def sweep_world(world: Path, args: argparse.Namespace) -> dict[str, Any]:
+    run_dir = args.out / world.stem
+    if run_dir.exists():  # an interrupted world of this sweep: start it again
+        shutil.rmtree(run_dir)
+    preset = ["--preset-file", str(args.preset_file)] if args.preset_file else ["--preset", args.preset]
+    train = _summary(_run([sys.executable, "-m", "drone_nav.train", *preset, "--world-file", str(world),
+                           "--target-success", str(args.target), "--total-frames", str(args.frames),
+                           "--seed", str(args.seed), "--run-dir", str(run_dir), "--no-progress"]))
+    ev_json = run_dir / "eval.json"
+    _run([sys.executable, "-m", "drone_nav.eval", "--checkpoint", str(run_dir / "checkpoints" / "best.pt"),
+          "--layout", str(world), "--episodes", str(args.episodes), "--json", str(ev_json)])
+    doc = json.loads(ev_json.read_text())
+    o = doc["overall"]
+    row = {"world": world.stem, "solved": train["solved_s"] is not None, "frames": train["frames"],
+           "train_s": train["time_s"], "solved_s": train["solved_s"], "success": o["success_rate"],
+           "collision": o["collision_rate"], "time_s": o["mean_time_to_goal_s"],
+           "accel_bound_s": doc["worlds"][0]["accel_bound_s"], "over_accel": o.get("time_over_accel_bound"),
+           "max_speed": o.get("max_speed_mps")}
+    for kind in ("pid", "expert") if args.baselines else ():
+        b_json = run_dir / f"{kind}.json"
+        _run([sys.executable, "-m", "drone_nav.eval", "--checkpoint", str(run_dir / "checkpoints" / "best.pt"),
+              "--baseline", kind, "--layout", str(world), "--episodes", str(args.episodes), "--json", str(b_json)])
+        bo = json.loads(b_json.read_text())["pilots"]["baseline"]["overall"]
+        row[f"{kind}_success"], row[f"{kind}_time_s"] = bo["success_rate"], bo["mean_time_to_goal_s"]
+    return row
+
+
+def _fmt(x: Any, spec: str) -> str:
+    return "-" if x is None else format(x, spec)
+
+
+def print_table(rows: list[dict[str, Any]]) -> None:
+    head = (f"{'world':<22}{'95 %?':>6}{'frames':>10}{'train s':>9}{'success':>9}{'coll':>6}{'time s':>8}"
+            f"{'bound s':>9}{'x bound':>9}{'vmax':>6}{'pid s':>7}{'expert s':>9}")
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        print(f"{r['world']:<22}{'yes' if r['solved'] else 'no':>6}{r['frames']:>10}{r['train_s']:>9.0f}"
+              f"{r['success']:>9.2f}{r['collision']:>6.2f}{_fmt(r['time_s'], '.2f'):>8}"
+              f"{_fmt(r['accel_bound_s'], '.2f'):>9}{_fmt(r['over_accel'], '.2f'):>9}{_fmt(r['max_speed'], '.1f'):>6}"
+              f"{_fmt(r.get('pid_time_s'), '.2f'):>7}{_fmt(r.get('expert_time_s'), '.2f'):>9}")
+    solved = sum(r["solved"] for r in rows)
+    print(f"{solved} of {len(rows)} worlds reached the target success within the budget")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--suite", type=Path, action="append", default=[], help="directory of world files")
+    ap.add_argument("--world", type=Path, action="append", default=[], help="one world file (repeatable)")
+    ap.add_argument("--random", type=int, default=0, help="also K fresh random-style worlds")
+    ap.add_argument("--random-seed", type=int, default=700_001, help="seed of the first fresh random world")
+    ap.add_argument("--preset", default="fast", help="preset name (train/NAME.toml)")
+    ap.add_argument("--preset-file", type=Path, default=None, help="preset file instead of --preset")
+    ap.add_argument("--frames", type=int, default=5_000_000, help="training budget per world, frames")
+    ap.add_argument("--target", type=float, default=0.95, help="stop training at this evaluation success")
+    ap.add_argument("--seed", type=int, default=0, help="training seed (one run per world)")
+    ap.add_argument("--episodes", type=int, default=100, help="evaluation episodes per pilot")
+    ap.add_argument("--no-baselines", dest="baselines", action="store_false", help="skip the pid/expert flights")
+    ap.add_argument("--out", type=Path, default=Path("runs/sweep"), help="run directories and sweep.json")
+    args = ap.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    worlds = [*args.world, *(p for s in args.suite for p in sorted(s.glob("*.json")))]
+    worlds += _fresh_random(args.random, args.random_seed, args.out)
+    if not worlds:
+        ap.error("give --suite, --world and/or --random")
+    store = args.out / "sweep.json"
+    rows: list[dict[str, Any]] = json.loads(store.read_text()) if store.exists() else []
+    done = {r["world"] for r in rows}
+    for w in worlds:
+        if w.stem in done:
+            continue
+        rows.append(sweep_world(w, args))
+        store.write_text(json.dumps(rows, indent=2))
+        print(f"done {w.stem}: {rows[-1]}", flush=True)
+    print_table(rows)
+
+
+if __name__ == "__main__":
+    main()
