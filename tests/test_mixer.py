@@ -192,6 +192,9 @@ def test_yaw_is_scaled_by_the_largest_factor_that_fits(seed: int) -> None:
         s, want = _rates(*sp, fz=rng.uniform(0.0, 4 * FMAX))
         f = thrusts(CP, s)
         assert np.all(f >= 0.0) and np.all(f <= FMAX * (1 + 1e-12))
+        # What the rotors really produce is what the mixer kept (nothing is lost to the speed clip).
+        kept = np.array([4 * CP[L.C_ARM] * s[L.S_MR], 4 * CP[L.C_ARM] * s[L.S_MP], 4 * CP[L.C_KM] * s[L.S_MY]])
+        np.testing.assert_allclose(moments(RP, CP, f), kept, rtol=1e-7, atol=1e-9)
         my_want = want[2] / (4 * CP[L.C_KM])
         assert s[L.S_MY] * my_want >= 0.0 and abs(s[L.S_MY]) <= abs(my_want) + 1e-12
         if abs(s[L.S_MY]) < abs(my_want) - 1e-9:
