@@ -57,8 +57,12 @@ def test_frames_come_from_both_workers_with_the_broadcast_weights_and_statistics
         with torch.no_grad():
             for p in actor.parameters():
                 p.add_(0.05 * torch.randn_like(p))
-        stats = RunningStats(4)
-        stats.update(torch.tensor([[3.0, -2.0, 0.5, 0.1], [9.0, 4.0, -0.5, 0.3]], dtype=torch.float64))
+        dim = rc.policy.obs_loc.numel()  # 4 task values (+ ranges with a ranger preset)
+        obs = torch.zeros(2, dim, dtype=torch.float64)
+        obs[:, :4] = torch.tensor([[3.0, -2.0, 0.5, 0.1], [9.0, 4.0, -0.5, 0.3]], dtype=torch.float64)
+        obs[1, 4:] = 1.0
+        stats = RunningStats(dim)
+        stats.update(obs)
         rc.set_obs_stats(stats)
         second = rc.next_batch(1)
         assert (second["policy_version"] == 1).all()
