@@ -124,17 +124,29 @@ def test_unknown_gl_backend_matters_only_when_rendering(tmp_path: Path) -> None:
 def test_eval_json_fields(tmp_path: Path) -> None:
     """The JSON fields docs/eval.md documents, with values that follow from the flights."""
     out = tmp_path / "m.json"
-    eval_main(["--baseline", "pid", "--episodes", "2", "--json", str(out), "--seed", "4"])
+    eval_main(["--baseline", "pid", "--episodes", "2", "--json", str(out), "--seed", "4", "--start-noise", "0"])
     doc = json.loads(out.read_text())
     assert doc["schema"] == "drone_nav.eval/1" and doc["meta"]["episodes_per_world"] == 2 and doc["meta"]["seed"] == 4
     assert doc["meta"]["baseline"]["kind"] == "pid" and doc["meta"]["baseline"]["speed"] == 3.0
     (w,) = doc["worlds"]
     assert w["name"] == "default" and w["episodes"] == 2 and w["solvable"] is True and w["moving_cylinders"] == 0
     assert w["success_rate"] == 1.0 and w["collision_rate"] == 0.0 and w["timeout_rate"] == 0.0
-    assert w["min_time_bound_s"] == pytest.approx(w["min_time_bound_s"]) and w["min_time_bound_s"] > 14.1 / 10
+    from drone_nav.analysis import accel_time_bound
+    from drone_nav.config import DroneConfig
+    from drone_nav.config.env import EnvConfig
+    from drone_nav.world import path_length_lower_bound
+
+    env = EnvConfig()
+    assert doc["meta"]["env"]["start_noise"] == 0.0 and doc["meta"]["env"]["speed_limit"] == env.speed_limit
+    length = path_length_lower_bound(default_world(), doc["meta"]["footprint_m"])
+    assert length > 14.14
+    assert w["min_time_bound_s"] == pytest.approx(length / env.speed_limit, rel=1e-9)
+    assert w["accel_bound_s"] == pytest.approx(accel_time_bound(length - 0.5, env.speed_limit,
+                                                                DroneConfig().controller.max_acc_xy), rel=1e-9)
+    assert w["accel_bound_s"] > w["min_time_bound_s"]  # starting from hover costs time
     assert w["time_over_bound"] == pytest.approx(w["mean_time_to_goal_s"] / w["min_time_bound_s"])
     assert w["time_over_accel_bound"] == pytest.approx(w["mean_time_to_goal_s"] / w["accel_bound_s"])
-    assert w["accel_bound_s"] >= w["min_time_bound_s"] - 1e-9 or w["accel_bound_s"] > 0
+    assert w["mean_time_to_goal_s"] > w["accel_bound_s"]
     assert len(w["episodes_detail"]) == 2
     assert doc["overall"]["episodes"] == 2 and doc["overall"]["success_rate"] == 1.0
 
@@ -182,3 +194,15 @@ def test_hand_edited_checkpoint_is_one_checkpoint_line(tmp_path: Path, capsys: p
     save_checkpoint(ck, dict(state, config={k: v for k, v in state["config"].items() if k != "env"}))
     err = _refused(capsys, "--checkpoint", str(ck), "--episodes", "1")
     assert "config lacks the ['env'] tables" in err
+
+
+def test_latency_and_max_steps_reach_the_flights() -> None:
+    base = ["--baseline", "pid", "--episodes", "2", "--start-noise", "0"]
+    plain = eval_main(base)["worlds"][0]
+    late = eval_main([*base, "--latency", "0.2"])
+    assert list(late["meta"]["env"]["randomization"]["obs_latency"]) == [0.2, 0.2]
+    assert list(late["meta"]["env"]["randomization"]["action_latency"]) == [0.2, 0.2]
+    assert late["worlds"][0]["mean_path_length_m"] != pytest.approx(plain["mean_path_length_m"], rel=1e-6)
+    short = eval_main([*base, "--max-steps", "5"])["worlds"][0]
+    assert short["timeout_rate"] == 1.0
+    assert [e["time_s"] for e in short["episodes_detail"]] == pytest.approx([0.1, 0.1])
