@@ -9,6 +9,10 @@ under the run's own controller envelope).
     python eval/specialist_sweep.py --suite eval/suites/paper --random 10 --out runs/sweep
     python eval/specialist_sweep.py --world eval/suites/paper/paper-lattice.json --preset paper
 
+``--extra-frames N`` (a second pass over a finished sweep) resumes every world's run for N more frames
+after its solve and flies its best.pt again (best = highest success, then the fastest): how fast the
+specialist gets once it has found the way (columns ``+N``).
+
 ``--random K`` adds K freshly generated random-style worlds (seeds ``--random-seed`` + 0 .. K-1, listed in
 the table; never used to tune anything). A benchmark, not a test: each world can take minutes. The JSON
 written to ``--out``/sweep.json holds every row; an interrupted sweep skips worlds already in it.
@@ -65,10 +69,8 @@ def sweep_world(world: Path, args: argparse.Namespace) -> dict[str, Any]:
                            "--target-success", str(args.target), "--total-frames", str(args.frames),
                            "--seed", str(args.seed), "--run-dir", str(run_dir), "--no-progress"]))
     ev_json = run_dir / "eval.json"
-    _run([sys.executable, "-m", "drone_nav.eval", "--checkpoint", str(run_dir / "checkpoints" / "best.pt"),
-          "--layout", str(world), "--episodes", str(args.episodes), "--json", str(ev_json)])
+    o = _evaluate(run_dir, world, args.episodes, ev_json)
     doc = json.loads(ev_json.read_text())
-    o = doc["overall"]
     row = {"world": world.stem, "solved": train["solved_s"] is not None, "frames": train["frames"],
            "train_s": train["time_s"], "solved_s": train["solved_s"], "success": o["success_rate"],
            "collision": o["collision_rate"], "time_s": o["mean_time_to_goal_s"],
@@ -81,6 +83,24 @@ def sweep_world(world: Path, args: argparse.Namespace) -> dict[str, Any]:
         bo = json.loads(b_json.read_text())["pilots"]["baseline"]["overall"]
         row[f"{kind}_success"], row[f"{kind}_time_s"] = bo["success_rate"], bo["mean_time_to_goal_s"]
     return row
+
+
+def _evaluate(run_dir: Path, world: Path, episodes: int, out: Path) -> dict[str, Any]:
+    _run([sys.executable, "-m", "drone_nav.eval", "--checkpoint", str(run_dir / "checkpoints" / "best.pt"),
+          "--layout", str(world), "--episodes", str(episodes), "--json", str(out)])
+    return json.loads(out.read_text())["overall"]
+
+
+def speed_pass(row: dict[str, Any], world: Path, args: argparse.Namespace) -> None:
+    """Resume ``row``'s run for ``args.extra_frames`` more frames, fly best.pt again, add the ``speed_*`` keys."""
+    run_dir = args.out / world.stem
+    total = int(row["frames"]) + args.extra_frames
+    train = _summary(_run([sys.executable, "-m", "drone_nav.train", "--resume", str(run_dir), "--total-frames",
+                           str(total), "--no-progress"]))
+    o = _evaluate(run_dir, world, args.episodes, run_dir / "eval_speed.json")
+    row.update(speed_frames=train["frames"], speed_train_s=train["time_s"], speed_success=o["success_rate"],
+               speed_time_s=o["mean_time_to_goal_s"], speed_over_accel=o.get("time_over_accel_bound"),
+               speed_max_speed=o.get("max_speed_mps"))
 
 
 def _fmt(x: Any, spec: str) -> str:
@@ -97,6 +117,14 @@ def print_table(rows: list[dict[str, Any]]) -> None:
               f"{r['success']:>9.2f}{r['collision']:>6.2f}{_fmt(r['time_s'], '.2f'):>8}"
               f"{_fmt(r['accel_bound_s'], '.2f'):>9}{_fmt(r['over_accel'], '.2f'):>9}{_fmt(r['max_speed'], '.1f'):>6}"
               f"{_fmt(r.get('pid_time_s'), '.2f'):>7}{_fmt(r.get('expert_time_s'), '.2f'):>9}")
+    if any("speed_frames" in r for r in rows):
+        print(f"\n{'world':<22}{'frames':>10}{'success':>9}{'time s':>8}{'x bound':>9}{'vmax':>6}"
+              "   (after the extra frames)")
+        for r in rows:
+            if "speed_frames" in r:
+                print(f"{r['world']:<22}{r['speed_frames']:>10}{r['speed_success']:>9.2f}"
+                      f"{_fmt(r['speed_time_s'], '.2f'):>8}{_fmt(r['speed_over_accel'], '.2f'):>9}"
+                      f"{_fmt(r['speed_max_speed'], '.1f'):>6}")
     solved = sum(r["solved"] for r in rows)
     print(f"{solved} of {len(rows)} worlds reached the target success within the budget")
 
@@ -115,6 +143,8 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=100, help="evaluation episodes per pilot")
     ap.add_argument("--no-baselines", dest="baselines", action="store_false", help="skip the pid/expert flights")
     ap.add_argument("--out", type=Path, default=Path("runs/sweep"), help="run directories and sweep.json")
+    ap.add_argument("--extra-frames", type=int, default=0, help="second pass: resume each finished world for N "
+                    "more frames and fly it again")
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     worlds = [*args.world, *(p for s in args.suite for p in sorted(s.glob("*.json")))]
@@ -126,6 +156,11 @@ def main() -> None:
     done = {r["world"] for r in rows}
     for w in worlds:
         if w.stem in done:
+            row = next(r for r in rows if r["world"] == w.stem)
+            if args.extra_frames and "speed_frames" not in row:
+                speed_pass(row, w, args)
+                store.write_text(json.dumps(rows, indent=2))
+                print(f"speed {w.stem}: {row}", flush=True)
             continue
         rows.append(sweep_world(w, args))
         store.write_text(json.dumps(rows, indent=2))
