@@ -291,3 +291,38 @@ def test_heading_gain_above_the_tilt_gain_is_capped_at_it() -> None:
     s[L.S_YAW_SP] = 0.02
     cascade.attitude_loop(cp, s, *LEVEL)
     assert s[L.S_R_SP] == pytest.approx(min(2 * cp[L.C_KP_ATT_RP] * math.sin(0.01), cp[L.C_MAX_RATE_Y]), rel=1e-9)
+
+
+def _reference_rates(roll: float, pitch: float, yaw: float, quat: np.ndarray) -> np.ndarray:
+    """The attitude loop's documented law written independently with scipy: tilt the current thrust axis onto
+    the desired one by the shortest rotation, then turn about it by yaw_w of the remaining heading error;
+    rates = 2 kp_rp * vector part of the error quaternion (scalar part >= 0)."""
+    from scipy.spatial.transform import Rotation
+
+    cur = Rotation.from_quat([quat[1], quat[2], quat[3], quat[0]])
+    des = Rotation.from_euler("ZYX", [yaw, pitch, roll])
+    zc, zd = cur.apply([0.0, 0.0, 1.0]), des.apply([0.0, 0.0, 1.0])
+    axis = np.cross(zc, zd)
+    angle = math.atan2(np.linalg.norm(axis), float(np.dot(zc, zd)))
+    n = np.linalg.norm(axis)
+    tilt = Rotation.from_rotvec(axis / n * angle) if n > 0 else Rotation.identity()
+    reduced = tilt * cur
+    phi = (reduced.inv() * des).as_rotvec()[2]  # the remaining rotation is about body z
+    w = min(CP[L.C_KP_ATT_Y] / CP[L.C_KP_ATT_RP], 1.0)
+    err = (cur.inv() * reduced * Rotation.from_rotvec([0.0, 0.0, w * phi])).as_quat()  # x, y, z, w
+    if err[3] < 0:
+        err = -err
+    return 2.0 * CP[L.C_KP_ATT_RP] * err[:3]
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_attitude_loop_matches_an_independent_implementation(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    for _ in range(50):
+        r0, p0, y0 = rng.uniform(-0.6, 0.6), rng.uniform(-0.6, 0.6), rng.uniform(-math.pi, math.pi)
+        q = _q(r0, p0, y0)
+        dr, dp, dy = rng.uniform(-0.06, 0.06, 3)
+        got = _attitude(r0 + dr, p0 + dp, y0 + dy, q)
+        want = _reference_rates(r0 + dr, p0 + dp, y0 + dy, q)
+        assert np.abs(want[:2]).max() < CP[L.C_MAX_RATE_RP] and abs(want[2]) < CP[L.C_MAX_RATE_Y]  # unclipped
+        np.testing.assert_allclose(got, want, rtol=1e-7, atol=1e-10)
