@@ -118,7 +118,8 @@ def test_paper_preset_is_table_2() -> None:
     assert p.minibatch_size == 2048  # one full-batch update each of the 10 times
     assert p.lr == 3e-4 and p.clip_epsilon == 0.2 and p.gamma == 0.99
     assert p.hidden == (64, 64) and p.activation == "relu"
-    assert not p.learned_std and math.isclose(p.init_std**2, 0.5)  # covariance element 0.5
+    # Covariance element 0.5 (m/s)^2 on the velocity command: std sqrt(0.5) m/s in action units.
+    assert not p.learned_std and math.isclose((p.init_std * cfg["env"]["max_command_speed"]) ** 2, 0.5)
     assert p.advantage == "paper" and p.lmbda == 1.0
     assert p.entropy_coef == 0.0 and math.isinf(p.max_grad_norm)
 
