@@ -73,6 +73,12 @@ def test_stack_reads_each_environment_its_own_field() -> None:
     xy = np.array([[10.0, 0.0], [10.0, 0.0], [0.0, 4.0]])
     d = stack.lookup(np.arange(3), xy)
     assert d[0] < 0.15 and d[1] > 10.0 and d[2] > 10.0
+    # A larger arena in one slot grows the stack; the others read as before.
+    big = World(name="big", bounds=np.array([-2.0, -6.0, 30.0, 6.0]), start=np.array([0.0, 0.0, 1.0]),
+                goal=np.array([25.0, 0.0, 1.0]), goal_radius=0.5, cylinders=np.zeros((0, 4)))
+    stack.set(1, GeodesicField(big, FOOTPRINT))
+    d2 = stack.lookup(np.arange(3), np.array([[10.0, 0.0], [25.0, 0.0], [0.0, 4.0]]))
+    assert d2[0] < 0.15 and d2[1] < 0.15 and d2[2] == pytest.approx(d[2])
 
 
 def test_geodesic_progress_term_is_the_fields_decrease() -> None:

@@ -143,7 +143,8 @@ class EnvConfig:
     """Distance whose decrease the progress term rewards: 'euclidean' (the paper's Dis_t, straight to the
     goal) or 'geodesic' (the shortest way through free space for the drone's footprint, as navigation
     benchmarks use; no local optimum in front of a wall of cylinders; :mod:`drone_nav.envs.geodesic`).
-    A training signal only: the observation is unchanged."""
+    Static obstacles only (moving cylinders are not in the field). A training signal only: the observation
+    is unchanged."""
     geodesic_margin: float = 0.6
     """With 'geodesic' progress: within this distance of the footprint-inflated obstacles each metre of the
     way counts up to 1 + ``geodesic_weight`` times, so the distance falls fastest along ways that keep clear

@@ -103,10 +103,13 @@ class FieldStack:
             self.set(k, f)
 
     def set(self, k: int, f: GeodesicField) -> None:
-        """Put field ``f`` in slot ``k`` (it must fit the stack's grid size)."""
+        """Put field ``f`` in slot ``k`` (the stack grows when ``f``'s grid is larger)."""
         ny, nx = f.values.shape
         if ny > self.values.shape[1] or nx > self.values.shape[2]:
-            raise ValueError(f"field of {ny}x{nx} cells does not fit the stack's {self.values.shape[1:]}")
+            old = self.values
+            self.values = np.zeros((len(old), max(ny, old.shape[1]), max(nx, old.shape[2])), dtype=np.float32)
+            self.values[:, :old.shape[1], :old.shape[2]] = old
+        self.values[k] = 0.0
         self.values[k, :ny, :nx] = f.values
         self.shape[k] = (ny, nx)
         self.origin[k] = f.origin
