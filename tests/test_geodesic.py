@@ -158,6 +158,11 @@ def test_training_with_spread_starts_records_its_drone_and_evaluates_from_the_st
     ckpt = run / "checkpoints" / "latest.pt"
     doc = eval_main(["--checkpoint", str(ckpt), "--episodes", "2", "--start-noise", "0"])
     assert doc["meta"]["env"]["spread_starts"] == 0.0
+    # A world with no way to the goal still flies (the geodesic field is a training signal only).
+    wall = tmp_path / "wall.txt"
+    wall.write_text("# @bounds -2, -2, 14, 14\n" + "\n".join(f"{x / 2:.1f}, 5" for x in range(-4, 29)) + "\n")
+    blocked = eval_main(["--checkpoint", str(ckpt), "--layout", str(wall), "--episodes", "2", "--max-steps", "5"])
+    assert blocked["worlds"][0]["solvable"] is False
     assert doc["meta"]["controller"]["kp_att_rp"] == 6.5
     # A checkpoint from before the agile envelope: no controller table -> the legacy limits.
     state = load_checkpoint(ckpt)

@@ -203,8 +203,10 @@ class EnvConfig:
                     raise base.ConfigError(self, f, f"zones are (x, y, radius>0), got {zone!r}")
 
     def for_evaluation(self) -> EnvConfig:
-        """The same task as evaluation flies it: every episode from the world's start."""
-        return dataclasses.replace(self, spread_starts=0.0)
+        """The same task as evaluation flies it: every episode from the world's start, and returns in the
+        paper's terms (straight-line progress), which need no path to the goal (an evaluation world may have
+        none). The policy sees the same observations either way."""
+        return dataclasses.replace(self, spread_starts=0.0, progress_distance="euclidean")
 
     @property
     def uses_geodesic(self) -> bool:
