@@ -18,7 +18,7 @@ import math
 import sys
 import time
 import tomllib
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Literal
 
@@ -30,6 +30,7 @@ from tqdm import tqdm
 
 from drone_nav import task
 from drone_nav.config import ConfigError, ControllerConfig, DroneConfig
+from drone_nav.config.base import reject_unknown
 from drone_nav.config.env import EnvConfig, RandomizationConfig, RewardConfig
 from drone_nav.config.expert import ExpertConfig, ImitationConfig
 from drone_nav.config.ppo import PPOConfig
@@ -131,20 +132,14 @@ def imitation_configs(d: dict[str, Any]) -> tuple[ImitationConfig, ExpertConfig]
     d = dict(d)
     expert = dict(d.pop("expert", {}))
     for cls, kw in ((ImitationConfig, d), (ExpertConfig, expert)):
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(kw) - known)
-        if unknown:
-            raise ConfigError(cls.__name__, unknown[0], f"unknown field (known: {sorted(known)})")
+        reject_unknown(cls, kw)
     return ImitationConfig(**d), ExpertConfig(**expert)
 
 
 def env_config_from_dict(d: dict[str, Any]) -> EnvConfig:
     """EnvConfig from a (partial) plain dict (nested ``reward``; zone lists become tuples)."""
     d = dict(d)
-    known = {f.name for f in fields(EnvConfig)}
-    unknown = sorted(set(d) - known)
-    if unknown:
-        raise ConfigError("EnvConfig", unknown[0], f"unknown field (known: {sorted(known)})")
+    reject_unknown(EnvConfig, d)
     if "reward" in d:
         d["reward"] = RewardConfig(**d["reward"])
     if "randomization" in d:

@@ -6,8 +6,9 @@ Every config is a frozen dataclass whose ``__post_init__`` calls these helpers; 
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 
 
 class ConfigError(ValueError):
@@ -19,6 +20,14 @@ class ConfigError(ValueError):
         self.field = field
         self.reason = reason
         super().__init__(f"{cls}.{field}: {reason}")
+
+
+def reject_unknown(cls: type, keys: Iterable[str]) -> None:
+    """Raise :class:`ConfigError` naming the first of ``keys`` that is not a field of dataclass ``cls``."""
+    known = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(keys) - known)
+    if unknown:
+        raise ConfigError(cls.__name__, unknown[0], f"unknown field (known: {sorted(known)})")
 
 
 def _value(obj: object, field: str) -> object:

@@ -128,10 +128,7 @@ class ControllerConfig:
         :class:`~drone_nav.config.base.ConfigError` on an unknown key."""
         if d is None:
             d = LEGACY_ENVELOPE
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise base.ConfigError(cls.__name__, unknown[0], f"unknown field (known: {sorted(known)})")
+        base.reject_unknown(cls, d)
         kw = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
         return cls(**kw)
 

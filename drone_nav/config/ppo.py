@@ -8,7 +8,7 @@ The preset files under ``train/`` (``paper.toml``, ``fast.toml``) fill these fie
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from typing import Any
 
 from drone_nav.config import base
@@ -156,10 +156,7 @@ class PPOConfig:
 
         Raises :class:`~drone_nav.config.base.ConfigError` on an unknown key or a bad value.
         """
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise base.ConfigError(cls.__name__, unknown[0], f"unknown field (known: {sorted(known)})")
+        base.reject_unknown(cls, d)
         merged = (base_cfg or cls()).to_dict()
         merged.update(d)
         merged["hidden"] = tuple(merged["hidden"])
