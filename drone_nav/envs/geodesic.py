@@ -42,6 +42,8 @@ class GeodesicField:
             gap, (iy, ix) = ndimage.distance_transform_edt(~reach, return_indices=True)
             field = np.where(reach, field, field[iy, ix] + gap * grid.resolution)
         self.world = world
+        self.grid = grid
+        """The planner's grid the field lives on (origin, resolution, ``cell_of``)."""
         self.values = field.astype(np.float32)
         """(ny, nx) m, the distance at each cell centre."""
         self.reachable = reach
@@ -59,8 +61,7 @@ class GeodesicField:
         """Cells (P, 2) (iy, ix) of the steepest descent of the field from the cell of ``xy`` (2,) m to the goal:
         the shortest (soft-margin) way, one 8-connected move per row."""
         ny, nx = self.values.shape
-        iy, ix = (int(np.clip(np.floor((xy[k] - self.origin[k]) / self.resolution), 0, n - 1))
-                  for k, n in ((1, ny), (0, nx)))
+        iy, ix = self.grid.cell_of(xy)
         v = np.where(self.reachable, self.values, np.inf)
         pad = np.pad(v, 1, constant_values=np.inf)
         out = [(iy, ix)]
