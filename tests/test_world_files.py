@@ -103,6 +103,11 @@ def _doc(**changes: object) -> dict[str, object]:
     ],
 )
 def test_malformed_json_names_key(tmp_path: Path, doc: dict[str, object], pattern: str) -> None:
+    _assert_json_refused(tmp_path, doc, pattern)
+
+
+def _assert_json_refused(tmp_path: Path, doc: object, pattern: str) -> None:
+    """Loading ``doc`` written as bad.json raises WorldFileError naming the file, then ``pattern``."""
     path = tmp_path / "bad.json"
     path.write_text(json.dumps(doc))
     with pytest.raises(WorldFileError, match=r"bad\.json: " + pattern):
@@ -322,10 +327,7 @@ def test_json_movers_meshes_and_defaults(tmp_path: Path) -> None:
     ],
 )
 def test_more_malformed_json_names_key(tmp_path: Path, doc: object, pattern: str) -> None:
-    path = tmp_path / "bad.json"
-    path.write_text(json.dumps(doc))
-    with pytest.raises(WorldFileError, match=r"bad\.json: " + pattern):
-        load_world(path)
+    _assert_json_refused(tmp_path, doc, pattern)
 
 
 def test_trailing_comments_may_hold_hashes(tmp_path: Path) -> None:
