@@ -17,7 +17,6 @@ import json
 import math
 import sys
 import time
-import tomllib
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -30,12 +29,13 @@ from tqdm import tqdm
 
 from drone_nav import task
 from drone_nav.config import ConfigError, ControllerConfig, DroneConfig
-from drone_nav.config.base import reject_unknown
-from drone_nav.config.env import EnvConfig, RandomizationConfig, RewardConfig
+from drone_nav.config.env import EnvConfig
 from drone_nav.config.expert import ExpertConfig, ImitationConfig
 from drone_nav.config.ppo import PPOConfig
-from drone_nav.config.world import WORLD_STYLES, WorldConfig
-from drone_nav.envs.core import MixedWorlds, NavCore
+from drone_nav.config.preset import env_config_from_dict, imitation_configs, load_preset
+from drone_nav.config.world import WORLD_STYLES
+from drone_nav.envs.core import NavCore
+from drone_nav.envs.sources import MixedWorlds, world_source
 from drone_nav.rl import ppo
 from drone_nav.rl.checkpoint import CheckpointError, fits, load_checkpoint, save_checkpoint, world_description
 from drone_nav.rl.collection import LocalCollection, WorkerLostError
@@ -43,7 +43,7 @@ from drone_nav.rl.evaluate import EvalResult, evaluate
 from drone_nav.rl.models import make_actor, make_critic
 from drone_nav.rl.policy import PolicyPilot
 from drone_nav.usage import UsageError, check_output_dir, fail
-from drone_nav.world import default_world, generate, is_solvable, load_world
+from drone_nav.world import default_world, is_solvable
 from drone_nav.world.layout import World, WorldError
 
 PRESET_DIR = Path(__file__).resolve().parent.parent / "train"
@@ -102,85 +102,6 @@ class TrainArgs:
 
 class TrainingStoppedError(RuntimeError):
     """The run cannot go on (e.g. Ray workers lost); checkpoints/latest.pt holds every finished iteration."""
-
-
-# ---------------------------------------------------------------------------------------------- set-up helpers
-def load_preset(path: Path) -> dict[str, Any]:
-    """Read a preset TOML: optional ``control_period`` (s, checked), ``[ppo]`` and ``[env]`` (+ ``[env.reward]``)."""
-    try:
-        with open(path, "rb") as f:
-            raw = tomllib.load(f)
-    except (OSError, tomllib.TOMLDecodeError) as err:
-        raise ConfigError("preset", str(path), f"cannot read preset: {err}") from err
-    unknown = sorted(set(raw) - {"control_period", "ppo", "env", "world", "imitation", "controller", "description"})
-    if unknown:
-        raise ConfigError("preset", str(path), f"unknown top-level keys {unknown}")
-    period = 1.0 / DroneConfig().controller.velocity_hz
-    if "control_period" in raw and not math.isclose(raw["control_period"], period):
-        raise ConfigError("preset", "control_period", f"{raw['control_period']} s, but the drone's velocity loop "
-                          f"runs every {period} s (ControllerConfig.velocity_hz)")
-    imitation = raw.get("imitation")
-    if imitation is not None:
-        imitation_configs(imitation)  # checked now, not after the set-up
-    ControllerConfig.from_dict(raw.get("controller", {}))  # checked now: unknown keys, bad values
-    return {"ppo": raw.get("ppo", {}), "env": raw.get("env", {}), "world": raw.get("world"), "imitation": imitation,
-            "controller": raw.get("controller", {})}
-
-
-def imitation_configs(d: dict[str, Any]) -> tuple[ImitationConfig, ExpertConfig]:
-    """A preset's ``[imitation]`` table (ImitationConfig fields, ``[imitation.expert]`` ExpertConfig fields)."""
-    d = dict(d)
-    expert = dict(d.pop("expert", {}))
-    for cls, kw in ((ImitationConfig, d), (ExpertConfig, expert)):
-        reject_unknown(cls, kw)
-    return ImitationConfig(**d), ExpertConfig(**expert)
-
-
-def env_config_from_dict(d: dict[str, Any]) -> EnvConfig:
-    """EnvConfig from a (partial) plain dict (nested ``reward``; zone lists become tuples)."""
-    d = dict(d)
-    reject_unknown(EnvConfig, d)
-    if "reward" in d:
-        d["reward"] = RewardConfig(**d["reward"])
-    if "randomization" in d:
-        r = dict(d["randomization"])
-        for k in ("obs_latency", "action_latency"):
-            if k in r:
-                r[k] = tuple(r[k])
-        d["randomization"] = RandomizationConfig(**r)
-    for k in ("keep_out", "points_of_interest"):
-        if k in d:
-            d[k] = tuple(tuple(z) for z in d[k])
-    return EnvConfig(**d)
-
-
-def make_world(source: dict[str, Any]) -> World | MixedWorlds:
-    """The training world(s) from the source: {'kind': 'default'|'style'|'file'|'mixed', ...}.
-
-    'mixed' (a preset's ``[world]`` table: ``styles``, ``count_min``, ``count_max``, ``levels`` (a
-    curriculum over the count, see :class:`~drone_nav.envs.core.MixedWorlds`) and any ``WorldConfig``
-    field) gives a new world of a random style and density every episode.
-    """
-    if source["kind"] == "mixed":
-        own = ("kind", "styles", "count_min", "count_max", "random_endpoints", "min_distance", "max_distance",
-               "moving_random", "levels")
-        extra = {k: v for k, v in source.items() if k not in own}
-        for k in ("bounds", "obstacle_region", "start", "goal"):
-            if k in extra:
-                extra[k] = tuple(extra[k])
-        try:
-            return MixedWorlds(WorldConfig(**extra), tuple(source.get("styles", WORLD_STYLES)),
-                               int(source.get("count_min", 0)), int(source.get("count_max", WorldConfig().count)),
-                               bool(source.get("random_endpoints", False)), float(source.get("min_distance", 8.0)),
-                               float(source.get("max_distance", 14.0)), bool(source.get("moving_random", False)),
-                               int(source.get("levels", 0)))
-        except (TypeError, ValueError) as err:  # e.g. levels above the count range, an unknown key
-            raise ConfigError("preset", "world", str(err)) from err
-    if source["kind"] == "style":
-        return generate(WorldConfig(style=source["style"]), np.random.default_rng(source["seed"]))
-    if source["kind"] == "file":
-        return load_world(source["path"])
-    return default_world()
 
 
 RESUME_FIXED = ("preset", "preset_file", "world_style", "world_seed", "world_file", "obs_mode", "num_envs", "seed",
@@ -248,37 +169,34 @@ def resolve_config(args: TrainArgs) -> dict[str, Any]:
     """Preset + command-line overrides -> the resolved run config (plain JSON)."""
     preset_path = args.preset_file or PRESET_DIR / f"{args.preset}.toml"
     preset = load_preset(preset_path)
-    ppo_d = PPOConfig.from_dict(preset["ppo"]).to_dict()
+    ppo_d = preset.ppo.to_dict()
     if args.num_envs is not None:  # keep steps per drone and minibatches per epoch
-        old = PPOConfig.from_dict(ppo_d)
+        old = preset.ppo
         ppo_d.update(num_envs=args.num_envs, frames_per_batch=args.num_envs * old.steps_per_env,
                      minibatch_size=args.num_envs * old.steps_per_env // old.minibatches)
     if args.total_frames is not None:
         ppo_d["total_frames"] = args.total_frames
     if args.seed is not None:
         ppo_d["seed"] = args.seed
-    env_d = dict(preset["env"])
-    if args.obs_mode is not None:
-        env_d["obs_mode"] = args.obs_mode
+    env_cfg = preset.env if args.obs_mode is None else dataclasses.replace(preset.env, obs_mode=args.obs_mode)
     if args.world_file is not None:
         source: dict[str, Any] = {"kind": "file", "path": str(args.world_file.resolve())}
     elif args.world_style is not None:
         source = {"kind": "style", "style": args.world_style, "seed": args.world_seed}
-    elif preset.get("world") is not None:
-        source = {"kind": "mixed", **preset["world"]}
+    elif preset.world is not None:
+        source = {"kind": "mixed", **preset.world}
     else:
         source = {"kind": "default"}
-    env_cfg = env_config_from_dict(env_d)
     out = {"preset": str(preset_path), "ppo": PPOConfig.from_dict(ppo_d).to_dict(),
            "env": json.loads(json.dumps(asdict(env_cfg))), "world_source": source,
            "control_period": 1.0 / DroneConfig().controller.velocity_hz,
            # The low-level controller the policy flies on (a preset's [controller] table over the agile defaults).
-           "controller": ControllerConfig.from_dict(preset.get("controller", {})).to_dict()}
-    if ppo_d["total_frames"] == 0 and (preset.get("imitation") is None or args.init_from is not None):
+           "controller": preset.controller.to_dict()}
+    if ppo_d["total_frames"] == 0 and (preset.imitation is None or args.init_from is not None):
         raise ConfigError("PPOConfig", "total_frames", "0 (no PPO) only makes sense after DAgger: give a preset "
                           "with an [imitation] table (and no --init-from), or a budget of at least one batch")
-    if preset.get("imitation") is not None and args.init_from is None:
-        icfg, ecfg = imitation_configs(preset["imitation"])
+    if preset.imitation is not None and args.init_from is None:
+        icfg, ecfg = preset.imitation
         if env_cfg.obs_mode != "ranger":
             raise ConfigError("preset", "imitation", "DAgger needs [env] obs_mode = 'ranger'")
         icfg.check_round(out["ppo"]["num_envs"])  # before the run directory exists
@@ -366,7 +284,7 @@ def train(args: TrainArgs) -> dict[str, Any]:
     cfg = PPOConfig.from_dict(config["ppo"])
     env_cfg = env_config_from_dict(config["env"])
     try:
-        world = make_world(config["world_source"])
+        world = world_source(config["world_source"])
     except WorldError as err:
         raise UsageError("--resume" if ckpt is not None else _world_flag(config["world_source"]), str(err)) from err
     if ckpt is None and not args.allow_unsolvable:

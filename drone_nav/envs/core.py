@@ -1,18 +1,17 @@
 """The task over N simulations: the engine under both the gymnasium and the TorchRL environments.
 
 ``NavCore`` owns a :class:`~drone_nav.sim.BatchSimulation`, one world per environment (from a
-:class:`WorldSource`), per-environment random generators, and the episode bookkeeping; observations,
-rewards and termination come from :mod:`drone_nav.task`. Environment i draws its start perturbations
-(and its worlds, for a generating source) from ``SeedSequence(seed).spawn(N)[i]``, so a given seed
-gives the same episodes whatever N and whichever wrapper.
+:class:`~drone_nav.envs.sources.WorldSource`, with its :class:`~drone_nav.envs.sources.Curriculum`),
+per-environment random generators, and the episode bookkeeping; observations, rewards and termination
+come from :mod:`drone_nav.task`. Where the worlds come from is :mod:`drone_nav.envs.sources`.
+Environment i draws its start perturbations (and its worlds, for a generating source) from
+``SeedSequence(seed).spawn(N)[i]``, so a given seed gives the same episodes whatever N and whichever
+wrapper.
 """
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Protocol
 
 import mujoco
 import numpy as np
@@ -20,207 +19,23 @@ import numpy as np
 from drone_nav import names, task
 from drone_nav.config import DroneConfig
 from drone_nav.config.env import EnvConfig
-from drone_nav.config.world import WorldConfig
 from drone_nav.envs.geodesic import FieldStack, GeodesicField
+from drone_nav.envs.sources import (  # noqa: F401 -- the sources, re-exported where they used to live
+    Curriculum,
+    FixedWorld,
+    GeneratedWorlds,
+    MixedWorlds,
+    WorldList,
+    WorldSource,
+    as_source,
+)
 from drone_nav.sim import BatchSimulation
 from drone_nav.world.build import build_model, cylinder_geometry, mover_positions
-from drone_nav.world.generate import generate
-from drone_nav.world.layout import World, WorldError
+from drone_nav.world.layout import World
 
 
 class ActionError(ValueError):
     """An action is NaN, infinite or of the wrong shape."""
-
-
-class WorldSource(Protocol):
-    """Where an environment's worlds come from."""
-
-    dynamic: bool
-    """Whether a reset may change the world (then per-environment geometry is used)."""
-    max_cylinders: int
-    """Upper bound on the cylinders of any world it gives."""
-
-    def sample(self, rng: np.random.Generator) -> World:
-        """A world for the next episode."""
-        ...
-
-
-def _curriculum_levels(source: object) -> int:
-    """Difficulty levels of a source with a curriculum (``levels`` > 0 and ``sample(rng, level)``), else 0."""
-    return int(getattr(source, "levels", 0) or 0)
-
-
-@dataclass(frozen=True)
-class FixedWorld:
-    """The same world for every episode."""
-
-    world: World
-    dynamic: bool = False
-
-    @property
-    def max_cylinders(self) -> int:
-        """Cylinders of the world."""
-        return self.world.n_cylinders
-
-    @property
-    def max_movers(self) -> int:
-        """Moving cylinders of the world."""
-        return len(self.world.movers)
-
-    def sample(self, rng: np.random.Generator) -> World:
-        """The fixed world."""
-        return self.world
-
-
-@dataclass(frozen=True)
-class GeneratedWorlds:
-    """A freshly generated world (from ``cfg`` and the environment's generator) every episode."""
-
-    cfg: WorldConfig
-    dynamic: bool = True
-
-    @property
-    def max_cylinders(self) -> int:
-        """The configured count."""
-        return self.cfg.count
-
-    @property
-    def max_movers(self) -> int:
-        """The configured number of moving cylinders."""
-        return self.cfg.moving
-
-    def sample(self, rng: np.random.Generator) -> World:
-        """A new world."""
-        return generate(self.cfg, rng)
-
-
-@dataclass(frozen=True)
-class MixedWorlds:
-    """A new world every episode: a style drawn uniformly from ``styles``, a cylinder count uniformly
-    from [``count_min``, ``count_max``], everything else from ``base``.
-
-    With ``levels`` = 0 the spread of counts is the only curriculum: easy (sparse) and hard (dense) worlds
-    are mixed in every batch. With ``levels`` = L > 0 the count range is cut into L equal bands and each
-    environment climbs them by its own results (the terrain curriculum of Rudin et al. 2021,
-    legged_gym): it starts in band 0 (the sparsest), moves one band up after arriving, one down after a
-    collision or leaving the arena, stays after a timeout, and after arriving in the top band is sent to a
-    random band (so sparse worlds are not forgotten). The schedule follows the learner's success, so
-    nothing has to be tuned to the run length; :class:`NavCore` keeps the levels.
-    """
-
-    base: WorldConfig
-    styles: tuple[str, ...]
-    count_min: int
-    count_max: int
-    random_endpoints: bool = False
-    """Also draw start and goal: start uniform in the obstacle region (1 m in from its edges), goal at a
-    uniform heading and a distance in [``min_distance``, ``max_distance``] m, inside the region."""
-    min_distance: float = 8.0
-    max_distance: float = 14.0
-    moving_random: bool = False
-    """Draw the moving cylinders per episode too: their number uniform in [0, ``base.moving``] and one
-    speed uniform in [0, ``base.moving_speed``] m/s (``base.moving`` is then the slot count)."""
-    levels: int = 0
-    """Curriculum bands over [``count_min``, ``count_max``] (0: none, every count equally likely)."""
-    dynamic: bool = True
-
-    def __post_init__(self) -> None:
-        if not 0 <= self.count_min <= self.count_max:
-            raise ValueError(f"MixedWorlds: need 0 <= count_min <= count_max, got {self.count_min}, {self.count_max}")
-        if not self.styles:
-            raise ValueError("MixedWorlds: styles is empty")
-        if not 0 <= self.levels <= self.count_max - self.count_min + 1:
-            raise ValueError(f"MixedWorlds: levels must be in [0, count_max - count_min + 1] = "
-                             f"[0, {self.count_max - self.count_min + 1}], got {self.levels}")
-
-    def count_range(self, level: int | None) -> tuple[int, int]:
-        """Cylinder counts (low, high), inclusive, of curriculum band ``level`` (None: the whole range)."""
-        if not self.levels or level is None:
-            return self.count_min, self.count_max
-        if not 0 <= level < self.levels:
-            raise ValueError(f"MixedWorlds: level {level} outside [0, {self.levels - 1}]")
-        span = self.count_max - self.count_min + 1  # counts in the range, split into equal bands
-        lo = self.count_min + (span * level) // self.levels
-        hi = self.count_min + (span * (level + 1)) // self.levels - 1
-        return lo, hi
-
-    @property
-    def max_cylinders(self) -> int:
-        """Slots needed: lattice and gaps styles may place a few more than asked."""
-        return int(self.count_max * 1.25) + 4
-
-    @property
-    def max_movers(self) -> int:
-        """The base config's number of moving cylinders."""
-        return self.base.moving
-
-    def sample(self, rng: np.random.Generator, level: int | None = None) -> World:
-        """A new world of a random style and density (of curriculum band ``level``, if given; redrawn when a
-        draw cannot be generated)."""
-        lo, hi = self.count_range(level)
-        err: WorldError | None = None
-        for _ in range(20):
-            try:
-                return self._draw(rng, lo, hi)
-            except WorldError as e:  # e.g. two clusters that do not fit beside a random start/goal
-                err = e
-        raise WorldError(f"MixedWorlds: 20 draws failed; last: {err}")
-
-    def _draw(self, rng: np.random.Generator, lo: int, hi: int) -> World:
-        style = self.styles[int(rng.integers(len(self.styles)))]
-        count = int(rng.integers(lo, hi + 1))
-        cfg = dataclasses.replace(self.base, style=style, count=count)
-        if self.moving_random and self.base.moving:
-            cfg = dataclasses.replace(cfg, moving=int(rng.integers(0, self.base.moving + 1)),
-                                      moving_speed=float(rng.uniform(0.0, self.base.moving_speed)))
-        if self.random_endpoints:
-            x0, y0, x1, y1 = self.base.obstacle_region
-            lo, hi = np.array([x0 + 1.0, y0 + 1.0]), np.array([x1 - 1.0, y1 - 1.0])
-            z = self.base.start[2]
-            for _ in range(1000):
-                start = rng.uniform(lo, hi)
-                heading = rng.uniform(-np.pi, np.pi)
-                goal = start + rng.uniform(self.min_distance, self.max_distance) * np.array([np.cos(heading),
-                                                                                             np.sin(heading)])
-                if np.all(goal >= lo) and np.all(goal <= hi):
-                    break
-            else:
-                raise ValueError(f"MixedWorlds: no start/goal {self.min_distance}-{self.max_distance} m apart "
-                                 f"fits in {self.base.obstacle_region}")
-            cfg = dataclasses.replace(cfg, start=(float(start[0]), float(start[1]), z),
-                                      goal=(float(goal[0]), float(goal[1]), z))
-        return generate(cfg, rng)
-
-
-@dataclass(frozen=True)
-class WorldList:
-    """A world drawn uniformly from a list every episode."""
-
-    worlds: tuple[World, ...]
-    dynamic: bool = True
-
-    @property
-    def max_cylinders(self) -> int:
-        """The largest cylinder count of the list."""
-        return max(w.n_cylinders for w in self.worlds)
-
-    @property
-    def max_movers(self) -> int:
-        """The most moving cylinders of any world of the list."""
-        return max(len(w.movers) for w in self.worlds)
-
-    def sample(self, rng: np.random.Generator) -> World:
-        """One of the worlds."""
-        return self.worlds[int(rng.integers(len(self.worlds)))]
-
-
-def as_source(worlds: World | WorldSource | Sequence[World]) -> WorldSource:
-    """Wrap a world, a list of worlds or a source into a :class:`WorldSource`."""
-    if isinstance(worlds, World):
-        return FixedWorld(worlds)
-    if isinstance(worlds, (list, tuple)):
-        return WorldList(tuple(worlds))
-    return worlds  # type: ignore[return-value]
 
 
 class NavCore:
@@ -261,9 +76,7 @@ class NavCore:
         self.bounds = np.tile(first.bounds, (nsim, 1))
         self.steps = np.zeros(nsim, dtype=np.int64)
         # Curriculum (a source with levels): each environment's band, and how its last episode ended.
-        self.levels = _curriculum_levels(self.source)
-        self.level = np.zeros(nsim, dtype=np.int64)
-        self._ended = np.full(nsim, task.RUNNING, dtype=np.int64)
+        self.curriculum = Curriculum(self.source, nsim)
         self.dist_prev = np.zeros(nsim)
         self.u_prev = np.zeros(nsim)
         self.episode_return = np.zeros(nsim)
@@ -408,13 +221,11 @@ class NavCore:
             return self._policy_obs()
         cfg = self.env_cfg
         starts = np.empty((idx.size, 3))
-        if self.levels:
-            self._climb(idx)
+        self.curriculum.climb(idx, self.rngs)
         for j, i in enumerate(idx):
             rng = self.rngs[i]
             if self.source.dynamic:
-                world = self.source.sample(rng, int(self.level[i])) if self.levels else self.source.sample(rng)
-                self._set_world(int(i), world)
+                self._set_world(int(i), self.curriculum.sample(int(i), rng))
             w = self.worlds[i]
             noise = rng.uniform(-cfg.start_noise, cfg.start_noise, 2) if cfg.start_noise > 0 else np.zeros(2)
             starts[j] = w.start + np.array([noise[0], noise[1], 0.0])
@@ -443,20 +254,15 @@ class NavCore:
         fresh[idx] = True
         return self._policy_obs(fresh)
 
-    def _climb(self, idx: np.ndarray) -> None:
-        """Move environments ``idx`` between curriculum bands by how their last episode ended (see
-        :class:`MixedWorlds`); an environment reset without having ended an episode stays."""
-        code = self._ended[idx]
-        top = self.levels - 1
-        lvl = self.level[idx]
-        up = code == task.ARRIVED
-        down = (code == task.COLLISION) | (code == task.OUT_OF_BOUNDS)
-        graduated = up & (lvl >= top)
-        lvl = np.clip(lvl + up - down, 0, top)
-        for j in np.flatnonzero(graduated):  # drawn from the environment's own stream: reproducible
-            lvl[j] = int(self.rngs[idx[j]].integers(self.levels))
-        self.level[idx] = lvl
-        self._ended[idx] = task.RUNNING
+    @property
+    def levels(self) -> int:
+        """Curriculum bands of the source (0: none)."""
+        return self.curriculum.levels
+
+    @property
+    def level(self) -> np.ndarray:
+        """(N,) each environment's curriculum band."""
+        return self.curriculum.level
 
     @property
     def n_cylinders(self) -> np.ndarray:
@@ -530,8 +336,7 @@ class NavCore:
         pos = self.sim.pos
         code = task.outcome(self.env_cfg, pos, self.goal, self.goal_radius, self.bounds, self.sim.contact, self.steps,
                             self.sim.vel)
-        ended = code != task.RUNNING
-        self._ended[ended] = code[ended]
+        self.curriculum.record(code)
         dist = self.goal_distance(pos)
         u = np.linalg.norm(cmd, axis=1)
         clear = self.clearance() if self.env_cfg.reward.proximity > 0 else None

@@ -27,7 +27,8 @@ from torchrl.envs import Compose, RewardSum, TransformedEnv
 from drone_nav.config import ConfigError, ControllerConfig, DroneConfig
 from drone_nav.config.env import EnvConfig
 from drone_nav.config.ppo import PPOConfig
-from drone_nav.envs.core import WorldSource
+from drone_nav.config.preset import env_config_from_dict
+from drone_nav.envs.sources import WorldSource, world_source
 from drone_nav.rl import ppo
 from drone_nav.world.layout import World
 
@@ -121,13 +122,12 @@ class WorkerEnv:
 
     def __call__(self) -> TransformedEnv:
         from drone_nav.envs.torchrl_env import DroneNavBatchEnv
-        from drone_nav.train import env_config_from_dict, make_world
 
         torch.set_num_threads(1)
         torch.manual_seed(ppo.iteration_seed(self.seed, self.worker, 101))
         env_cfg = env_config_from_dict(self.env)
         drone_cfg = DroneConfig(controller=ControllerConfig.from_dict(self.controller))
-        base = DroneNavBatchEnv(make_world(self.world_source), num_envs=self.num_envs, env_cfg=env_cfg,
+        base = DroneNavBatchEnv(world_source(self.world_source), num_envs=self.num_envs, env_cfg=env_cfg,
                                 drone_cfg=drone_cfg, nthread=self.nthread,
                                 seed=ppo.iteration_seed(self.seed, self.worker, 100))
         return TransformedEnv(base, Compose(RewardSum()))
@@ -205,8 +205,6 @@ class RayCollection:
                               f"{cfg.num_envs} evenly")
         self.cfg, self.opts = cfg, opts
         self.world_source, self.env_dict, self.controller = world_source, env, controller
-        from drone_nav.train import env_config_from_dict
-
         self.policy = WorkerPolicy(actor, env_config_from_dict(env).obs_dim)
         self.restarts = 0
         self.last_timing: dict[str, float] = {}

@@ -23,6 +23,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from drone_nav.config import ControllerConfig, DroneConfig
 from drone_nav.config.env import EnvConfig
 from drone_nav.config.ppo import PPOConfig
+from drone_nav.config.preset import env_config_from_dict
 from drone_nav.rl.checkpoint import load_checkpoint, world_from_description
 from drone_nav.rl.models import ACTION_DIM, make_actor
 from drone_nav.rl.ppo import RunningStats
@@ -72,8 +73,6 @@ class PolicyPilot:
         """From a loaded checkpoint dict (:func:`~drone_nav.rl.checkpoint.load_checkpoint`)."""
         config = state["config"]
         ppo_cfg = PPOConfig.from_dict(config["ppo"])
-        from drone_nav.train import env_config_from_dict  # the one place that parses [env]
-
         env_cfg = env_config_from_dict(config["env"])
         d = env_cfg.obs_dim
         spec = Bounded(low=-1.0, high=1.0, shape=(ACTION_DIM,), dtype=torch.float32)
