@@ -19,7 +19,8 @@ from drone_nav.rl.checkpoint import load_checkpoint  # noqa: E402
 from drone_nav.rl.collection import RayCollection, RayOptions, WorkerLostError  # noqa: E402
 from drone_nav.rl.models import make_actor  # noqa: E402
 from drone_nav.rl.ppo import RunningStats  # noqa: E402
-from drone_nav.train import TrainArgs, env_config_from_dict, resolve_config  # noqa: E402
+from drone_nav.config.preset import env_config_from_dict  # noqa: E402
+from drone_nav.train import TrainArgs, resolve_config  # noqa: E402
 from drone_nav.train import main as train_main  # noqa: E402
 
 TINY = tiny_preset(epochs=1, total_frames=320, eval_episodes=2)

@@ -11,10 +11,12 @@ map; the student sees only its observation (goal vector, velocity, range rays).
 
 from __future__ import annotations
 
+import csv
 import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import torch
@@ -25,11 +27,13 @@ from drone_nav.config import ConfigError, DroneConfig
 from drone_nav.config.env import EnvConfig
 from drone_nav.config.expert import ExpertConfig, ImitationConfig
 from drone_nav.config.ppo import PPOConfig
+from drone_nav.config.preset import imitation_configs
 from drone_nav.envs.core import NavCore, WorldSource
 from drone_nav.expert import ExpertPilot
 from drone_nav.rl.evaluate import EvalResult, evaluate
 from drone_nav.rl.policy import PolicyPilot
 from drone_nav.rl.ppo import RunningStats, iteration_seed
+from drone_nav.rl.run import RunDir
 from drone_nav.world.layout import World
 
 
@@ -147,3 +151,53 @@ def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, i
                         eval=f"{row.get('eval_success', float('nan')):.2f}", refresh=False)
     bar.close()
     return log
+
+
+def dagger_phase(run: RunDir, world: World | WorldSource, env_cfg: EnvConfig, cfg: PPOConfig,
+                 imitation: dict[str, Any], actor: torch.nn.Module, stats: RunningStats | None, eval_core: NavCore,
+                 progress: bool, collection: Any, state: Callable[[int], dict[str, Any]],
+                 hist: Any) -> dict[str, Any]:
+    """DAgger before PPO, as a training run's first phase: writes ``dagger.csv``, ``checkpoints/best.pt`` at
+    every better evaluated round (success, then time to goal), and at the end ``checkpoints/dagger.pt`` and
+    ``latest.pt`` (iteration 0). ``hist`` (:class:`~drone_nav.rl.loop.History`) takes the best round and the
+    DAgger wall time; returns the phase's summary (frames, time, best success and its time to goal)."""
+    icfg, ecfg = imitation_configs(imitation)
+    with torch.no_grad():  # DAgger fits the mean only; PPO will explore around it with a small std
+        actor[0].module[1].log_std.fill_(math.log(icfg.ppo_std))  # type: ignore[index]
+    best = (-1.0, math.inf)
+
+    def snapshot(row: dict[str, float], rounds: list[dict[str, float]]) -> dict[str, Any]:
+        snap = state(0)
+        snap["wall_time"] = float(row["time_s"])
+        snap["history"].update(best_success=best[0], best_time=best[1], dagger=rounds)
+        return snap
+
+    rounds: list[dict[str, float]] = []
+    with open(run.path / "dagger.csv", "w", newline="") as f:
+        writer: csv.DictWriter | None = None
+
+        def on_round(row: dict[str, float]) -> None:
+            nonlocal writer, best
+            if writer is None:
+                evals = [k for k in ("eval_success", "eval_collision", "eval_time_to_goal") if k not in row]
+                writer = csv.DictWriter(f, fieldnames=[*row.keys(), *evals], extrasaction="ignore")
+                writer.writeheader()
+            writer.writerow(row)
+            f.flush()
+            rounds.append(row)
+            if "eval_success" in row:
+                t = row["eval_time_to_goal"] if math.isfinite(row["eval_time_to_goal"]) else math.inf
+                if row["eval_success"] > best[0] or (row["eval_success"] == best[0] and t < best[1]):
+                    best = (float(row["eval_success"]), float(t))
+                    run.save("best.pt", snapshot(row, rounds))
+
+        log = dagger(world, env_cfg, cfg, icfg, ecfg, actor, stats, eval_core=eval_core, progress=progress,
+                     on_round=on_round)
+    collection.set_obs_stats(stats)
+    final = snapshot(log.rounds[-1], log.rounds)
+    for name in ("dagger.pt", "latest.pt"):
+        run.save(name, final)
+    hist.best_success, hist.best_time, hist.wall = best[0], best[1], float(log.rounds[-1]["time_s"])
+    return {"frames": icfg.iterations * icfg.steps_per_iteration * cfg.num_envs, "time_s": hist.wall,
+            "eval_success": hist.best_success,
+            "eval_time_to_goal": hist.best_time if math.isfinite(hist.best_time) else None}

@@ -1,0 +1,369 @@
+"""The PPO loop, top to bottom like CleanRL's ``ppo_continuous_action.py``.
+
+:func:`train` builds the pieces (evaluation env, :class:`Learner`, collection, run directory), runs DAgger
+first when the config has an ``imitation`` table, then per iteration:
+
+1. :func:`collect` -- every drone restarts (reseeded from (seed, iteration)) and flies ``steps_per_env`` steps;
+2. :func:`compute_advantages` -- GAE (lambda = 1: the paper's rewards-to-go minus V);
+3. :func:`update` -- ``epochs`` passes of minibatches of the clipped PPO loss, then the observation statistics;
+4. :func:`log_row` -- finished episodes, reward terms, losses, timings -> one row of metrics.csv;
+5. :func:`evaluate_policy` -- every ``eval_every`` iterations, the deterministic policy on fixed episodes;
+6. :func:`checkpoint` -- ``latest.pt`` every iteration, ``best.pt`` on a better evaluation.
+
+Each iteration's randomness is derived from (seed, iteration), so a run resumed from a checkpoint replays
+exactly what an uninterrupted run does. Run files are :mod:`drone_nav.rl.run`'s business.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import Bounded, ReplayBuffer
+from torchrl.objectives import ClipPPOLoss
+from torchrl.objectives.value import GAE
+from tqdm import tqdm
+
+from drone_nav import task
+from drone_nav.config import ConfigError, ControllerConfig, DroneConfig
+from drone_nav.config.env import EnvConfig
+from drone_nav.config.expert import ImitationConfig
+from drone_nav.config.ppo import PPOConfig
+from drone_nav.config.preset import env_config_from_dict
+from drone_nav.envs.core import NavCore
+from drone_nav.envs.sources import MixedWorlds
+from drone_nav.rl import ppo
+from drone_nav.rl.checkpoint import fits, load_checkpoint, world_description
+from drone_nav.rl.collection import LocalCollection, RayCollection, RayOptions, WorkerLostError
+from drone_nav.rl.evaluate import EvalResult, evaluate
+from drone_nav.rl.models import make_actor, make_critic
+from drone_nav.rl.policy import PolicyPilot
+from drone_nav.rl.run import RunDir
+from drone_nav.world import default_world
+from drone_nav.world.layout import World
+
+
+class TrainingStoppedError(RuntimeError):
+    """The run cannot go on (e.g. Ray workers lost); checkpoints/latest.pt holds every finished iteration."""
+
+
+@dataclass(frozen=True)
+class LoopOptions:
+    """How one invocation runs (not part of the run config: a resumed run may change them)."""
+
+    progress: bool = True
+    """Show the tqdm progress bar."""
+    stop_after: int | None = None
+    """Stop after this many iterations of this invocation."""
+    target_success: float | None = None
+    """Stop once the deterministic evaluation success rate reaches this fraction."""
+    init_from: Path | None = None
+    """A new run starts from this checkpoint's actor, critic and observation statistics."""
+    ray: RayOptions | None = None
+    """Collect on Ray workers (None: in this process)."""
+    backend: dict[str, Any] = field(default_factory=lambda: {"kind": "local"})
+    """The backend as written into config.json and the summary."""
+
+
+@dataclass
+class Learner:
+    """The PPO pieces: actor, critic, GAE, the clipped loss, one Adam, the batch buffer, observation stats."""
+
+    actor: torch.nn.Module
+    critic: torch.nn.Module
+    advantage: GAE
+    loss_fn: ClipPPOLoss
+    optimizer: torch.optim.Adam
+    buffer: ReplayBuffer
+    stats: ppo.RunningStats | None
+
+
+@dataclass
+class History:
+    """What the run has done so far (saved in every checkpoint)."""
+
+    iteration: int = 0
+    frames: int = 0
+    wall: float = 0.0
+    """Seconds of collection and update so far (and of DAgger)."""
+    returns: list[float] = field(default_factory=list)
+    """Every finished training episode's return, in order."""
+    best_success: float = -1.0
+    best_time: float = math.inf
+    """Time to goal (s) of the best evaluation: the tie-break of best.pt at equal success."""
+    solved_s: float | None = None
+    """Wall time (s) at which the evaluation first reached the target success."""
+
+
+def make_learner(cfg: PPOConfig, obs_dim: int) -> Learner:
+    """Actor and critic initialised from torch's generator (seed it first), and the PPO machinery."""
+    actor = make_actor(cfg, obs_dim, Bounded(low=-1.0, high=1.0, shape=(cfg.num_envs, 2), dtype=torch.float32))
+    critic = make_critic(cfg, obs_dim)
+    advantage = ppo.make_advantage(cfg, critic)
+    loss_fn = ppo.make_loss(cfg, actor, critic)
+    return Learner(actor, critic, advantage, loss_fn, ppo.make_optimizer(cfg, loss_fn), ppo.make_buffer(cfg),
+                   ppo.RunningStats(obs_dim) if cfg.normalize_obs else None)
+
+
+def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt: dict[str, Any] | None = None,
+          opts: LoopOptions = LoopOptions()) -> dict[str, Any]:
+    """Run (``ckpt`` None) or resume one training run of the resolved ``config`` on ``world``; returns a summary
+    (frames, time, best and last evaluation). ``config`` gains ``init_from``/``critic_warmup`` where they apply."""
+    cfg, env_cfg = PPOConfig.from_dict(config["ppo"]), env_config_from_dict(config["env"])
+    shown = world if isinstance(world, World) else default_world()  # the world a checkpoint describes
+    torch.set_num_threads(cfg.torch_threads)
+    torch.manual_seed(cfg.seed)
+    # A config without a controller table predates the agile envelope: its drone keeps the legacy limits.
+    drone_cfg = DroneConfig(controller=ControllerConfig.from_dict(config.get("controller")))
+    # Evaluation draws from the whole count range whatever the curriculum's state: the same worlds each time.
+    judged = dataclasses.replace(world, levels=0) if isinstance(world, MixedWorlds) else world
+    eval_core = NavCore(judged, cfg.eval_episodes, env_cfg=env_cfg.for_evaluation(), drone_cfg=drone_cfg,
+                        nthread=cfg.env_threads, seed=cfg.eval_seed)
+    learner = make_learner(cfg, env_cfg.obs_dim)
+    hist = History()
+    if ckpt is None and opts.init_from is not None:
+        warm = warm_start(opts.init_from, learner)
+        if warm is not None:  # a DAgger student keeps the standardisation it was fit under, V is fitted first
+            config["freeze_obs_stats"] = True
+            config["critic_warmup"] = warm
+    if ckpt is not None:
+        hist = restore(run.checkpoints / "latest.pt", ckpt, learner)
+    if opts.ray is not None:
+        collection: LocalCollection | RayCollection = RayCollection(
+            config["world_source"], config["env"], cfg, learner.actor, opts.ray, config.get("controller"))
+    else:
+        collection = LocalCollection(world, cfg, env_cfg, learner.actor, hist.iteration, drone_cfg)
+    collection.set_obs_stats(learner.stats)
+    # Only now, with everything built and checked, does the run directory appear.
+    run.open({**config, "world": world_description(shown), "backend": opts.backend}, hist.iteration)
+    if ckpt is not None:
+        torch.set_rng_state(ckpt["rng"])  # (each iteration reseeds from (seed, iteration) anyway)
+
+    def state(it: int) -> dict[str, Any]:
+        return checkpoint_state(config, shown, learner, hist, it)
+
+    dagger_summary: dict[str, Any] | None = None
+    if "imitation" in config and ckpt is None:
+        from drone_nav.rl.imitation import dagger_phase
+
+        dagger_summary = dagger_phase(run, world, env_cfg, cfg, config["imitation"], learner.actor, learner.stats,
+                                      eval_core, opts.progress, collection, state, hist)
+
+    warmup = int(config.get("critic_warmup", 0))  # PPO iterations that train only the critic (after DAgger)
+    freeze_stats = bool(config.get("freeze_obs_stats"))
+    start, last, last_eval = hist.iteration, hist.iteration, None
+    bar = tqdm(total=cfg.iterations * cfg.frames_per_batch, initial=hist.frames, unit="frame", unit_scale=True,
+               dynamic_ncols=True, disable=not opts.progress)
+    for it in range(start, cfg.iterations):
+        t0 = time.perf_counter()
+        data = collect(collection, it, run, hist, bar)
+        t_collect = time.perf_counter() - t0
+        t1 = time.perf_counter()
+        compute_advantages(learner, data)
+        losses = update(learner, cfg, data, it, critic_only=it < warmup)
+        if learner.stats is not None and not freeze_stats:
+            refresh_obs_stats(learner.stats, collection, data)
+        t_update = time.perf_counter() - t1
+        hist.frames += cfg.frames_per_batch
+        hist.wall += t_collect + t_update
+        row = log_row(it, cfg, data, losses, learner, collection, hist, t_collect, t_update)
+
+        final = it == cfg.iterations - 1 or (opts.stop_after is not None and it + 1 - start >= opts.stop_after)
+        ev = None
+        if final or (cfg.eval_every and (it + 1) % cfg.eval_every == 0):
+            ev = last_eval = evaluate_policy(eval_core, learner, collection, env_cfg, cfg)
+            row.update(eval_success=ev.success, eval_collision=ev.collision, eval_timeout=ev.timeout,
+                       eval_return=ev.mean_return, eval_time_to_goal=ev.mean_time_to_goal)
+            if opts.target_success is not None and hist.solved_s is None and ev.success >= opts.target_success:
+                hist.solved_s = hist.wall
+        run.log(row, hist.frames)
+        bar.update(cfg.frames_per_batch)
+        bar.set_postfix(ret=f"{row['return_mean']:.2f}", succ=f"{row['success']:.2f}",
+                        coll=f"{row['collision']:.2f}", eval=f"{ev.success:.2f}" if ev else "-", refresh=False)
+
+        last = it + 1
+        checkpoint(run, hist, ev, lambda n=last: state(n))
+        if (opts.stop_after is not None and last - start >= opts.stop_after) or (
+                opts.target_success is not None and hist.solved_s is not None):
+            break
+
+    bar.close()
+    collection.shutdown()
+    run.close()
+    run.plot(hist.returns)
+    ppo_wall = hist.wall - (dagger_summary or {}).get("time_s", 0.0)
+    return {"run_dir": str(run.path), "iterations": last, "frames": hist.frames, "time_s": hist.wall,
+            "fps": hist.frames / ppo_wall if ppo_wall > 0 else float("nan"),  # PPO frames over PPO time
+            "best_success": hist.best_success, "solved_s": hist.solved_s,
+            "last_eval": last_eval.to_dict() if last_eval else None, "backend": opts.backend,
+            **({"dagger": dagger_summary} if dagger_summary else {})}
+
+
+# ---------------------------------------------------------------------------------------------- the phases
+def collect(collection: LocalCollection | RayCollection, it: int, run: RunDir, hist: History,
+            bar: tqdm) -> TensorDictBase:
+    """Iteration ``it``'s batch (num_envs, steps_per_env), observations standardised.
+
+    Raises:
+        TrainingStoppedError: the Ray workers are lost for good; the run is closed and stays resumable.
+    """
+    try:
+        return collection.next_batch(it)
+    except WorkerLostError as err:
+        bar.close()
+        collection.shutdown()
+        run.close()
+        raise TrainingStoppedError(f"{err}. Nothing is lost: {run.checkpoints / 'latest.pt'} holds the "
+                                   f"first {it} iterations ({hist.frames} frames); continue with "
+                                   f"python -m drone_nav.train --resume {run.path}") from err
+
+
+def compute_advantages(learner: Learner, data: TensorDictBase) -> None:
+    """GAE advantages and value targets, written into ``data``."""
+    with torch.no_grad():
+        learner.advantage(data)
+
+
+def update(learner: Learner, cfg: PPOConfig, data: TensorDictBase, it: int,
+           critic_only: bool = False) -> dict[str, list[float]]:
+    """``epochs`` passes of minibatches over the batch (only the critic's loss while ``critic_only``: after
+    DAgger, V is fitted to the imitated policy before it moves); returns each minibatch's loss terms."""
+    if cfg.anneal_lr:
+        for g in learner.optimizer.param_groups:
+            g["lr"] = cfg.lr * (1.0 - it / cfg.iterations)
+    learner.buffer.empty()
+    learner.buffer.extend(data.reshape(-1))
+    logs: dict[str, list[float]] = {"loss_objective": [], "loss_critic": [], "loss_entropy": [], "entropy": []}
+    for _ in range(cfg.epochs * cfg.minibatches):
+        out = learner.loss_fn(learner.buffer.sample())
+        if critic_only:
+            loss = out["loss_critic"]
+        else:
+            loss = out["loss_objective"] + out["loss_critic"]
+            if "loss_entropy" in out.keys():  # noqa: SIM118 -- TensorDict membership
+                loss = loss + out["loss_entropy"]
+        learner.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        if math.isfinite(cfg.max_grad_norm):
+            torch.nn.utils.clip_grad_norm_(learner.loss_fn.parameters(), cfg.max_grad_norm)
+        learner.optimizer.step()
+        for k in logs:
+            if k in out.keys():  # noqa: SIM118
+                logs[k].append(float(out[k].detach()))
+    return logs
+
+
+def refresh_obs_stats(stats: ppo.RunningStats, collection: LocalCollection | RayCollection,
+                      data: TensorDictBase) -> None:
+    """Merge the batch's raw observations into the running statistics, used from the next collection on."""
+    loc, scale = collection.obs_norm()
+    stats.update(data["observation"].double() * scale.double() + loc.double())
+    collection.set_obs_stats(stats)
+
+
+def _mean(x: torch.Tensor) -> float:
+    return float(x.float().mean()) if x.numel() else float("nan")
+
+
+def log_row(it: int, cfg: PPOConfig, data: TensorDictBase, losses: dict[str, list[float]], learner: Learner,
+            collection: LocalCollection | RayCollection, hist: History, t_collect: float,
+            t_update: float) -> dict[str, Any]:
+    """One row of metrics.csv: the batch's finished episodes (their returns join ``hist.returns``, in order of
+    completion), outcome fractions, reward terms, losses, timings."""
+    flat = ppo.flat_time_major(data)
+    done = flat["next", "done"].reshape(-1)
+    ep_ret = flat["next", "episode_reward"].reshape(-1)[done]
+    ep_out = flat["next", "outcome"].reshape(-1)[done]
+    ep_cyl = flat["next", "world_cylinders"].reshape(-1)[done].double()
+    hist.returns.extend(ep_ret.tolist())
+    row: dict[str, Any] = {
+        "iteration": it, "frames": hist.frames, "time_s": round(hist.wall, 3),
+        "fps": round(cfg.frames_per_batch / (t_collect + t_update), 1), "collect_s": round(t_collect, 3),
+        "update_s": round(t_update, 3), "episodes": int(done.sum()), "return_mean": _mean(ep_ret),
+        "success": _mean(ep_out == task.ARRIVED), "collision": _mean(ep_out == task.COLLISION),
+        "out_of_bounds": _mean(ep_out == task.OUT_OF_BOUNDS), "timeout": _mean(ep_out == task.TIMEOUT),
+        "world_cylinders": _mean(ep_cyl),
+        **{k: (float(np.mean(v)) if v else float("nan")) for k, v in losses.items()},
+        "lr": learner.optimizer.param_groups[0]["lr"], "action_std": float(data["scale"].mean()),
+        **{f"reward/{k}": _mean(flat["next", "reward_terms", k]) for k in task.REWARD_TERMS},
+        **{k: round(v, 4) for k, v in collection.last_timing.items()
+           if k in ("broadcast_s", "transfer_s", "worker_collect_s")},
+    }
+    if "policy_version" in data.keys():  # noqa: SIM118 -- Ray: which weights collected this batch
+        row["policy_lag"] = int(it - data["policy_version"].min())
+    return row
+
+
+def evaluate_policy(eval_core: NavCore, learner: Learner, collection: LocalCollection | RayCollection,
+                    env_cfg: EnvConfig, cfg: PPOConfig) -> EvalResult:
+    """The deterministic policy (mean action) with the statistics in use, on ``eval_episodes`` fixed episodes."""
+    loc, scale = collection.obs_norm()
+    return evaluate(eval_core, PolicyPilot(learner.actor, loc, scale, env_cfg, cfg), seed=cfg.eval_seed)
+
+
+def checkpoint(run: RunDir, hist: History, ev: EvalResult | None, state: Callable[[], dict[str, Any]]) -> None:
+    """``best.pt`` on a new best evaluation (success, then time to goal), then ``latest.pt`` (``state()``
+    builds the checkpoint dict); the reward curve is redrawn after each evaluation."""
+    t_goal = ev.mean_time_to_goal if ev is not None and math.isfinite(ev.mean_time_to_goal) else math.inf
+    if ev is not None and (ev.success > hist.best_success or (ev.success == hist.best_success
+                                                              and t_goal < hist.best_time)):
+        hist.best_success, hist.best_time = ev.success, t_goal
+        run.save("best.pt", state())
+    run.save("latest.pt", state())
+    if ev is not None:
+        run.plot(hist.returns)
+
+
+# ---------------------------------------------------------------------------------------------- state
+def checkpoint_state(config: dict[str, Any], shown: World, learner: Learner, hist: History,
+                     iteration: int) -> dict[str, Any]:
+    """The checkpoint dict (:mod:`drone_nav.rl.checkpoint`) after ``iteration`` iterations."""
+    return {"config": config, "world": world_description(shown), "iteration": iteration, "frames": hist.frames,
+            "wall_time": hist.wall, "actor": learner.actor.state_dict(), "critic": learner.critic.state_dict(),
+            "optimizer": learner.optimizer.state_dict(),
+            "obs_stats": learner.stats.state_dict() if learner.stats else {}, "rng": torch.get_rng_state(),
+            "history": {"returns": torch.tensor(hist.returns, dtype=torch.float64),
+                        "best_success": hist.best_success, "best_time": hist.best_time, "solved_s": hist.solved_s}}
+
+
+def restore(path: Path, ckpt: dict[str, Any], learner: Learner) -> History:
+    """Load a resumed run's networks, optimiser and statistics; returns its history."""
+    with fits(path):
+        learner.actor.load_state_dict(ckpt["actor"])
+        learner.critic.load_state_dict(ckpt["critic"])
+        learner.optimizer.load_state_dict(ckpt["optimizer"])
+        if learner.stats is not None:
+            learner.stats.load_state_dict(ckpt["obs_stats"])
+        hist = ckpt["history"]
+        return History(iteration=int(ckpt["iteration"]), frames=int(ckpt["frames"]), wall=float(ckpt["wall_time"]),
+                       returns=hist["returns"].tolist(), best_success=float(hist["best_success"]),
+                       best_time=float(hist.get("best_time", math.inf)), solved_s=hist.get("solved_s"))
+
+
+def warm_start(path: Path, learner: Learner) -> int | None:
+    """Load a checkpoint's networks and statistics (``--init-from``). For a DAgger student (frozen observation
+    statistics) returns the critic warm-up its own run used (PPO iterations fitting only V), else None.
+
+    Raises:
+        ConfigError: the checkpoint's networks do not fit this config (naming ``TrainArgs.init_from``).
+    """
+    src = load_checkpoint(path)
+    try:
+        learner.actor.load_state_dict(src["actor"])
+        learner.critic.load_state_dict(src["critic"])
+    except RuntimeError as err:
+        raise ConfigError("TrainArgs", "init_from", f"{path}: its networks do not fit this config "
+                          f"(observation size or hidden layers differ): {str(err).splitlines()[0]}") from err
+    if learner.stats is not None and src.get("obs_stats"):
+        learner.stats.load_state_dict(src["obs_stats"])
+    if not (src["config"].get("freeze_obs_stats") or "imitation" in src["config"]):
+        return None
+    return int(src["config"].get("critic_warmup", ImitationConfig().critic_warmup))
