@@ -108,6 +108,11 @@ class ImitationConfig:
     """Exploration std (action units) the actor starts PPO fine-tuning with, after DAgger."""
     critic_warmup: int = 5
     """First PPO iterations after DAgger that train only the critic (the actor waits for useful advantages)."""
+    dodge_weight: float = 0.0
+    """Extra weight of the labels where the teacher turns away from the goal: a sample counts
+    1 + dodge_weight * (1 - cos a) / 2 in the fit, a the angle between the expert's command and the goal
+    direction (1 flying straight at the goal, 1 + dodge_weight braking or reversing). Most states are easy
+    cruising; the few where the teacher dodges decide collisions (0: every label counts the same)."""
 
     def __post_init__(self) -> None:
         base.positive_int(self, "iterations", "steps_per_iteration", "fit_steps", "minibatch_size", "max_samples")
@@ -115,6 +120,7 @@ class ImitationConfig:
         base.in_range(self, "beta0", 0.0, 1.0)
         base.in_range(self, "beta_decay", 0.0, 1.0)
         base.positive(self, "lr", "ppo_std")
+        base.non_negative(self, "dodge_weight")
         if self.critic_warmup < 0:
             raise base.ConfigError(self, "critic_warmup", f"must be >= 0, got {self.critic_warmup}")
 

@@ -30,7 +30,7 @@ from drone_nav.config.world import WorldConfig
 TOP_LEVEL = ("control_period", "ppo", "env", "world", "imitation", "controller", "description")
 """Keys a preset may have at its top level."""
 MIXED_KEYS = ("kind", "styles", "count_min", "count_max", "random_endpoints", "min_distance", "max_distance",
-              "moving_random", "levels")
+              "moving_random", "levels", "ranges")
 """Keys of a ``[world]`` table (a 'mixed' world source) that are the mix's own; the rest are WorldConfig fields."""
 
 

@@ -110,6 +110,10 @@ class MixedWorlds:
     speed uniform in [0, ``base.moving_speed``] m/s (``base.moving`` is then the slot count)."""
     levels: int = 0
     """Curriculum bands over [``count_min``, ``count_max``] (0: none, every count equally likely)."""
+    ranges: tuple[tuple[str, float, float], ...] = ()
+    """Per-episode draws of ``base``'s float fields: (field, low, high) each uniform in [low, high], e.g.
+    ("radius", 0.15, 0.5), ("min_spacing", 0.6, 1.4): other sizes, spacings, gap and corridor widths than
+    one generator setting (a preset's ``[world.ranges]`` table, ``radius = [0.15, 0.5]``)."""
     dynamic: bool = True
 
     def __post_init__(self) -> None:
@@ -120,6 +124,15 @@ class MixedWorlds:
         if not 0 <= self.levels <= self.count_max - self.count_min + 1:
             raise ValueError(f"MixedWorlds: levels must be in [0, count_max - count_min + 1] = "
                              f"[0, {self.count_max - self.count_min + 1}], got {self.levels}")
+        floats = {f.name for f in dataclasses.fields(WorldConfig) if f.type in ("float", float)}
+        for name, lo, hi in self.ranges:
+            if name not in floats:
+                raise ValueError(f"MixedWorlds: ranges: {name!r} is not a float field of WorldConfig "
+                                 f"(one of {sorted(floats)})")
+            if not lo <= hi:
+                raise ValueError(f"MixedWorlds: ranges: {name} needs low <= high, got [{lo}, {hi}]")
+            dataclasses.replace(self.base, **{name: lo})  # each end must make a valid config
+            dataclasses.replace(self.base, **{name: hi})
 
     def count_range(self, level: int | None) -> tuple[int, int]:
         """Cylinder counts (low, high), inclusive, of curriculum band ``level`` (None: the whole range)."""
@@ -158,6 +171,8 @@ class MixedWorlds:
         style = self.styles[int(rng.integers(len(self.styles)))]
         count = int(rng.integers(lo, hi + 1))
         cfg = dataclasses.replace(self.base, style=style, count=count)
+        if self.ranges:
+            cfg = dataclasses.replace(cfg, **{name: float(rng.uniform(lo, hi)) for name, lo, hi in self.ranges})
         if self.moving_random and self.base.moving:
             cfg = dataclasses.replace(cfg, moving=int(rng.integers(0, self.base.moving + 1)),
                                       moving_speed=float(rng.uniform(0.0, self.base.moving_speed)))
@@ -277,7 +292,8 @@ def world_source(source: dict[str, Any]) -> World | MixedWorlds:
             return MixedWorlds(base, tuple(mix.get("styles", WORLD_STYLES)), int(mix.get("count_min", 0)),
                                int(mix.get("count_max", WorldConfig().count)), bool(mix.get("random_endpoints", False)),
                                float(mix.get("min_distance", 8.0)), float(mix.get("max_distance", 14.0)),
-                               bool(mix.get("moving_random", False)), int(mix.get("levels", 0)))
+                               bool(mix.get("moving_random", False)), int(mix.get("levels", 0)),
+                               tuple((str(k), float(v[0]), float(v[1])) for k, v in mix.get("ranges", {}).items()))
         except (TypeError, ValueError) as err:  # e.g. levels above the count range
             raise ConfigError("preset", "world", str(err)) from err
     if source["kind"] == "style":

@@ -49,6 +49,14 @@ def _mean_net(actor: torch.nn.Module) -> torch.nn.Module:
     return actor[0].module[0]  # type: ignore[index]
 
 
+def dodge_weights(obs: torch.Tensor, act: torch.Tensor, dodge_weight: float) -> torch.Tensor:
+    """(M,) label weights 1 + dodge_weight * (1 - cos a) / 2, a the angle between the expert's command ``act``
+    (M, 2) and the goal direction, the first two entries of the raw observation ``obs`` (goal - pos)."""
+    g = obs[:, :2]
+    cos = (g * act).sum(-1) / (g.norm(dim=-1) * act.norm(dim=-1)).clamp_min(1e-6)
+    return 1.0 + dodge_weight * (1.0 - cos.clamp(-1.0, 1.0)) / 2.0
+
+
 def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, icfg: ImitationConfig,
            expert_cfg: ExpertConfig, actor: torch.nn.Module, stats: RunningStats | None, *,
            eval_core: NavCore | None = None, progress: bool = True, drone_cfg: DroneConfig | None = None,
@@ -73,6 +81,7 @@ def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, i
     cap = min(icfg.max_samples, icfg.iterations * icfg.steps_per_iteration * n)
     buf_obs = torch.zeros((cap, d))  # standardised observations (the standardisation is fixed after round 0)
     buf_act = torch.zeros((cap, 2))
+    buf_w = torch.ones(cap)  # per-label weight (dodge_weight)
     size = head = 0
     loc, scale = torch.zeros(d), torch.ones(d)
     log = DaggerLog()
@@ -112,16 +121,22 @@ def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, i
         m = len(new_obs)
         idx = (head + torch.arange(m)) % cap
         buf_obs[idx], buf_act[idx] = (new_obs - loc) / scale, new_act
+        if icfg.dodge_weight > 0:
+            buf_w[idx] = dodge_weights(new_obs, new_act, icfg.dodge_weight)
         head = (head + m) % cap
         size = min(size + m, cap)
         t_collect = time.perf_counter() - t0
         # ---- fit the mean action to every label so far
         t1 = time.perf_counter()
         losses = []
-        x_all, y_all = buf_obs[:size], buf_act[:size]
+        x_all, y_all, w_all = buf_obs[:size], buf_act[:size], buf_w[:size]
         for _ in range(icfg.fit_steps):
             b = torch.randint(size, (min(icfg.minibatch_size, size),), generator=gen)
-            loss = torch.nn.functional.mse_loss(net(x_all[b]), y_all[b])
+            if icfg.dodge_weight > 0:
+                w = w_all[b]
+                loss = ((net(x_all[b]) - y_all[b]).square().mean(-1) * w).sum() / w.sum()
+            else:
+                loss = torch.nn.functional.mse_loss(net(x_all[b]), y_all[b])
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
