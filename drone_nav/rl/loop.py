@@ -240,7 +240,9 @@ def update(learner: Learner, cfg: PPOConfig, data: TensorDictBase, it: int,
         for g in learner.optimizer.param_groups:
             g["lr"] = cfg.lr * (1.0 - it / cfg.iterations)
     learner.buffer.empty()
-    learner.buffer.extend(data.reshape(-1))
+    # Only what the loss reads goes into the buffer: each minibatch gathers every key it holds.
+    keys = [*learner.loss_fn.in_keys, "advantage", "value_target", "state_value"]
+    learner.buffer.extend(data.select(*keys, strict=False).reshape(-1))
     logs: dict[str, list[float]] = {"loss_objective": [], "loss_critic": [], "loss_entropy": [], "entropy": []}
     for _ in range(cfg.epochs * cfg.minibatches):
         out = learner.loss_fn(learner.buffer.sample())
