@@ -1,7 +1,7 @@
 """Digests of a training run, to prove a refactor changed nothing: ``python eval/run_digest.py RUN_DIR``.
 
 Prints one SHA-256 for ``metrics.csv`` with its wall-clock columns dropped (``time_s``, ``fps``, ``collect_s``,
-``update_s``, ``broadcast_s``, ``transfer_s``, ``worker_collect_s``: they differ from run to run on any code), one
+``update_s``, ``eval_s``, ``broadcast_s``, ``transfer_s``, ``worker_collect_s``: they differ from run to run), one
 for the checkpoint's tensors (actor, critic, optimizer, observation statistics, RNG state, return history) and one
 for its resolved config. Two runs of the same code with the same seed print the same three lines; a change in the
 training layer that keeps its behaviour must too. Used for issue 15, e.g.::
@@ -21,7 +21,7 @@ from typing import Any
 
 import torch
 
-WALL_CLOCK = ("time_s", "fps", "collect_s", "update_s", "broadcast_s", "transfer_s", "worker_collect_s")
+WALL_CLOCK = ("time_s", "fps", "collect_s", "update_s", "eval_s", "broadcast_s", "transfer_s", "worker_collect_s")
 """metrics.csv columns that measure wall time, not behaviour."""
 
 

@@ -18,7 +18,7 @@ from drone_nav.rl.checkpoint import CheckpointError, load_checkpoint
 from drone_nav.train import PRESET_DIR, TrainArgs, main, resolve_config
 
 TINY = tiny_preset()
-TIMING = {"time_s", "fps", "collect_s", "update_s"}
+TIMING = {"time_s", "fps", "collect_s", "update_s", "eval_s"}
 
 
 @pytest.fixture

@@ -179,9 +179,10 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
         final = it == cfg.iterations - 1 or (opts.stop_after is not None and it + 1 - start >= opts.stop_after)
         ev = None
         if final or (cfg.eval_every and (it + 1) % cfg.eval_every == 0):
+            t2 = time.perf_counter()
             ev = last_eval = evaluate_policy(eval_core, learner, collection, env_cfg, cfg)
-            row.update(eval_success=ev.success, eval_collision=ev.collision, eval_timeout=ev.timeout,
-                       eval_return=ev.mean_return, eval_time_to_goal=ev.mean_time_to_goal)
+            row.update(eval_s=round(time.perf_counter() - t2, 3), eval_success=ev.success, eval_collision=ev.collision,
+                       eval_timeout=ev.timeout, eval_return=ev.mean_return, eval_time_to_goal=ev.mean_time_to_goal)
             if opts.target_success is not None and hist.solved_s is None and ev.success >= opts.target_success:
                 hist.solved_s = hist.wall
         run.log(row, hist.frames)
