@@ -1,13 +1,11 @@
 """Environments: the gymnasium env (one drone) and the batched TorchRL env, over one task engine.
 
-Registered ids: ``DroneNav-v0`` (paper 4-D state, the default world), ``DroneNavRanger-v0`` (range
-rays, a new random-style world every episode), and ``DroneNav-<style>-v0`` per generator style (paper
-state, a fixed world of that style, seed 0).
+The gymnasium ids (``DroneNav-v0``, ``DroneNavRanger-v0``, ``DroneNav-<style>-v0``) are registered by
+``import drone_nav`` itself (:data:`drone_nav.GYM_IDS`), so ``gymnasium.make("drone_nav:DroneNav-v0")`` works;
+``_make_style`` and ``_make_ranger`` below are their entry points.
 """
 
 from __future__ import annotations
-
-import gymnasium as gym
 
 from drone_nav.envs.core import ActionError, FixedWorld, GeneratedWorlds, MixedWorlds, NavCore, WorldList
 from drone_nav.envs.gym_env import DroneNavEnv
@@ -32,16 +30,3 @@ def _make_ranger(**kwargs: object) -> DroneNavEnv:
 
     return DroneNavEnv(GeneratedWorlds(WorldConfig()), env_cfg=EnvConfig(obs_mode="ranger"), **kwargs)  # type: ignore[arg-type]
 
-
-def _register() -> None:
-    from drone_nav.world.generate import STYLES
-
-    if "DroneNav-v0" in gym.registry:
-        return
-    gym.register("DroneNav-v0", entry_point="drone_nav.envs.gym_env:DroneNavEnv")
-    gym.register("DroneNavRanger-v0", entry_point="drone_nav.envs:_make_ranger")
-    for style in STYLES:
-        gym.register(f"DroneNav-{style}-v0", entry_point="drone_nav.envs:_make_style", kwargs={"style": style})
-
-
-_register()

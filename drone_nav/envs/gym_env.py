@@ -1,6 +1,6 @@
 """The paper's task as a gymnasium environment (one drone, one world per episode).
 
-``gymnasium.make("drone_nav.envs:DroneNav-v0")`` (the module prefix imports and registers drone_nav).
+``gymnasium.make("drone_nav:DroneNav-v0")`` (the module prefix imports drone_nav, which registers the ids).
 """
 
 from __future__ import annotations
