@@ -50,6 +50,18 @@ def pilot_flags(checkpoints: Sequence[str], baseline: bool, expert: bool = False
     return out
 
 
+def pilot_title(kind: str, speed: float | None = None, imitation: bool = False) -> str:
+    """What a pilot is, in a few words, for plot legends and tables: ``kind`` 'policy' (a trained
+    checkpoint; ``imitation``: taught by DAgger), 'pid' or 'expert' (cruise ``speed`` cap, m/s)."""
+    if kind == "policy":
+        return "DAgger-trained policy" if imitation else "PPO policy"
+    if kind == "pid":
+        return f"PID baseline {speed:g} m/s"
+    if kind == "expert":
+        return f"map-aware expert {speed:g} m/s"
+    raise ValueError(f"unknown pilot kind {kind!r} (policy, pid, expert)")
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse that reports a usage error in one line (``prog: error: ...``, exit status 2)."""
 
@@ -277,20 +289,24 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     from drone_nav.world import default_world, path_length_lower_bound
 
     pilots: dict[str, Any] = {}
+    titles: dict[str, str] = {}  # what each pilot is, for the plot and the tables
     env_cfg = EnvConfig()
     drone_cfg = DroneConfig()
     fallback = default_world()
     meta: dict[str, Any] = {}
     if args.checkpoint is not None:
-        from drone_nav.rl.checkpoint import CheckpointError, fits
+        from drone_nav.rl.checkpoint import CheckpointError, fits, load_checkpoint
         from drone_nav.rl.policy import PolicyPilot
 
         try:
+            state = load_checkpoint(args.checkpoint)
             with fits(args.checkpoint):
-                policy = PolicyPilot.from_checkpoint(args.checkpoint)
+                policy = PolicyPilot.from_state(state, str(args.checkpoint))
+                taught = state["config"].get("imitation") is not None  # DAgger from the expert
         except CheckpointError as err:
             raise CheckpointError(f"--checkpoint: {err}") from err
         pilots["policy"] = policy
+        titles["policy"] = pilot_title("policy", imitation=taught)
         env_cfg = policy.env_cfg.for_evaluation()  # from the world's start, whatever training did
         drone_cfg = policy.drone_cfg  # every pilot flies the drone the policy was trained on
         fallback = policy.world
@@ -305,6 +321,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         else:
             bcfg = BaselineConfig() if args.baseline_speed is None else BaselineConfig(speed=args.baseline_speed)
             pilots["baseline"] = BaselinePilot(bcfg)
+        titles["baseline"] = pilot_title(args.baseline, speed=bcfg.speed)
         meta["baseline"] = {"kind": args.baseline, **dataclasses.asdict(bcfg)}
     changes: dict[str, Any] = {}
     if not args.randomize:
@@ -373,7 +390,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
                 first_flights[label] = flights
         overall = _overall(rows)
         doc["pilots"][label] = {"overall": overall, "worlds": rows}
-        print(_table(label, rows, overall))
+        print(_table(f"{label}: {titles[label]}", rows, overall))
     primary = "policy" if "policy" in pilots else "baseline"
     doc["overall"] = doc["pilots"][primary]["overall"]
     doc["worlds"] = doc["pilots"][primary]["worlds"]
@@ -385,7 +402,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     if args.plot is not None:
         from drone_nav.render import plot_flights
 
-        plot_flights(first_flights, args.plot)
+        plot_flights({titles[k]: f for k, f in first_flights.items()}, args.plot)
         print(f"plot: {args.plot}")
     if args.video is not None:
         from drone_nav.render import render_frames, write_video

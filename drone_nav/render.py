@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -71,9 +72,21 @@ def write_video(frames: Sequence[np.ndarray], path: str | Path, fps: int = 50) -
 
 
 def plot_flights(groups: dict[str, Flights], path: str | Path, episode_limit: int = 20) -> Path:
+    """Figure 12/13b style (:func:`flights_figure`), saved as a PNG to ``path``."""
+    import matplotlib.pyplot as plt
+
+    fig = flights_figure(groups, episode_limit)
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def flights_figure(groups: dict[str, Flights], episode_limit: int = 20) -> Any:
     """Figure 12/13b style: X-Y trajectories over the obstacle map, and speed / commanded speed vs time.
 
-    ``groups`` maps a label (e.g. 'policy', 'baseline') to its flights (same world expected).
+    ``groups`` maps what each pilot is (the legend label, e.g. 'PPO policy', 'PID baseline 3 m/s';
+    :func:`drone_nav.eval.pilot_title`) to its flights (same world expected). Returns the matplotlib Figure.
     """
     import matplotlib
 
@@ -112,7 +125,4 @@ def plot_flights(groups: dict[str, Flights], path: str | Path, episode_limit: in
     axv.grid(alpha=0.3)
     axv.legend(fontsize=8)
     fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return fig

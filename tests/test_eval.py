@@ -169,3 +169,31 @@ def test_video_of_a_flight(tmp_path: Path, offscreen_gl: None) -> None:
     assert len(frames) == 6 and frames[0].shape == (64, 192, 3)
     out = write_video(frames, tmp_path / "flight.mp4")
     assert out.stat().st_size > 1000 and not list(tmp_path.glob(".*tmp*"))
+
+
+def test_plot_labels_each_pilot_by_what_it_is(checkpoint: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    """Figure 12's legend names the pilots ('--baseline expert' is the map-aware expert, not 'baseline')."""
+    import drone_nav.render as render
+    from drone_nav.eval import pilot_title
+
+    figures = []
+    real = render.flights_figure
+
+    def spy(groups: dict, *a: object, **k: object) -> object:
+        figures.append(real(groups, *a, **k))
+        return figures[-1]
+
+    monkeypatch.setattr(render, "flights_figure", spy)
+
+    def legends(*argv: str) -> list[list[str]]:
+        eval_main([*argv, "--episodes", "1", "--max-steps", "20", "--plot", str(tmp_path / "fig.png")])
+        return [[t.get_text() for t in ax.get_legend().get_texts()] for ax in figures.pop().axes]
+
+    trajectories, speeds = legends("--checkpoint", str(checkpoint), "--baseline", "expert")
+    assert {"PPO policy", "map-aware expert 8 m/s"} <= set(trajectories) and "baseline" not in trajectories
+    assert {"PPO policy speed", "map-aware expert 8 m/s command"} <= set(speeds)
+    trajectories, _ = legends("--baseline", "pid", "--baseline-speed", "2.5")
+    assert "PID baseline 2.5 m/s" in trajectories and "policy" not in " ".join(trajectories)
+    assert "baseline: PID baseline 2.5 m/s" in capsys.readouterr().out  # the table says it too
+    assert pilot_title("policy", imitation=True) == "DAgger-trained policy"
