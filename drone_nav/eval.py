@@ -19,16 +19,32 @@ the flag (exit status 2).
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
 import sys
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Annotated, Any, Literal
+
+import tyro
 
 SCHEMA = "drone_nav.eval/1"
+
+HELP = """Fly a trained policy and/or a classical pilot deterministically; print, and write, the metrics.
+
+  python -m drone_nav.eval --checkpoint runs/X/checkpoints/best.pt --episodes 100 --json out.json
+  python -m drone_nav.eval --checkpoint CKPT --layout my_map.txt --plot fig12.png --video flight.mp4
+  python -m drone_nav.eval --baseline pid --suite eval/suites/paper      # a directory of world files
+  python -m drone_nav.eval --checkpoint CKPT --baseline pid --suite random:0,lattice:3
+
+Worlds: --layout FILE, --style S --world-seed K, or --suite; else the checkpoint's training world.
+
+Bad input is refused before anything flies: one line naming the flag, exit status 2.
+
+Docs: docs/eval.md (options, JSON schema, plot and video)."""
+"""The ``--help`` description."""
 
 
 def pilot_flags(checkpoints: Sequence[str], baseline: bool, expert: bool = False) -> list[tuple[str, list[str]]]:
@@ -62,85 +78,95 @@ def pilot_title(kind: str, speed: float | None = None, imitation: bool = False) 
     raise ValueError(f"unknown pilot kind {kind!r} (policy, pid, expert)")
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse that reports a usage error in one line (``prog: error: ...``, exit status 2)."""
+@dataclass(frozen=True)
+class EvalArgs:
+    """Command line of ``python -m drone_nav.eval`` (tyro, like ``python -m drone_nav.train``)."""
 
-    def error(self, message: str) -> NoReturn:
-        from drone_nav.usage import EXIT_USAGE
+    checkpoint: Path | None = None
+    """Policy checkpoint (.pt) written by drone_nav.train."""
+    baseline: Literal["pid", "expert"] | None = None
+    """Also (or only) fly a classical pilot: pid = planner + PID tracker (the paper's baseline), expert = the
+    privileged map-aware cost-to-go expert (the DAgger teacher)."""
+    baseline_speed: float | None = None
+    """Baseline cruise speed limit, m/s, up to the command limit (default: pid 3, expert 8)."""
+    layout: Path | None = None
+    """World file (.txt/.csv plain map, or .json)."""
+    style: str | None = None
+    """Generator style (with --world-seed): random, corridor, gaps, lattice, cluster, two_clusters."""
+    world_seed: int = 0
+    """Generator seed for --style."""
+    suite: str | None = None
+    """Directory of world files, or comma-separated style:seed pairs."""
+    moving: int = 0
+    """Moving cylinders added to every world (generated, loaded or the default), seeded per world; count."""
+    moving_speed: float = 1.0
+    """Their speed, m/s."""
+    episodes: int = 100
+    """Episodes per world."""
+    seed: int = 0
+    """Seed of the start perturbations."""
+    start_noise: float | None = None
+    """Start perturbation, +-m per horizontal axis (refused if it can leave the arena or start inside a
+    cylinder; default: the checkpoint's or EnvConfig's)."""
+    max_steps: int | None = None
+    """Control steps per episode, 20 ms each (default: config, 400 = 8 s)."""
+    latency: float | None = None
+    """Observation and action latency, s each, 0-1 (rounded to 20 ms control periods)."""
+    randomize: bool = False
+    """Keep the checkpoint's training randomisation (default: the nominal drone, exact sensors)."""
+    hold: float = 0.0
+    """Keep flying this long after arrival and report the goal overshoot, s."""
+    json: Path | None = None
+    """Write the metrics here (JSON; schema: docs/eval.md)."""
+    plot: Path | None = None
+    """Figure 12/13b-style plot of the first world (PNG)."""
+    video: Path | None = None
+    """MP4 of episode 0 of the first world (50 fps, real time)."""
+    video_size: Annotated[tuple[int, int], tyro.conf.arg(metavar="W H")] = (640, 480)
+    """Pixels of each view, within the model's offscreen buffer (1280 x 720)."""
 
-        self.exit(EXIT_USAGE, f"drone_nav.eval: error: {message}\n")
 
+def _parse(argv: Sequence[str] | None) -> EvalArgs:
+    """Parse and check the command line (``argv`` defaults to ``sys.argv[1:]``); ``--help`` exits.
 
-def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
-    ap = _Parser(prog="python -m drone_nav.eval", description=__doc__,
-                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--checkpoint", type=Path, help="policy checkpoint (.pt) written by drone_nav.train")
-    ap.add_argument("--baseline", choices=["pid", "expert"],
-                    help="also (or only) fly a classical pilot: pid = planner + PID tracker (the paper's baseline), "
-                         "expert = the privileged cost-to-go expert (the DAgger teacher)")
-    ap.add_argument("--baseline-speed", type=float, default=None,
-                    help="baseline cruise speed limit, m/s, up to the command limit (default: pid 3, expert 8)")
-    ap.add_argument("--layout", type=Path, help="world file (.txt/.csv plain map, or .json)")
-    ap.add_argument("--style", help="generator style (with --world-seed)")
-    ap.add_argument("--world-seed", type=int, default=0, help="generator seed for --style")
-    ap.add_argument("--suite", help="directory of world files, or comma-separated style:seed pairs")
-    ap.add_argument("--moving", type=int, default=0,
-                    help="moving cylinders added to every world (generated, loaded or the default), seeded per world")
-    ap.add_argument("--moving-speed", type=float, default=1.0, help="their speed, m/s")
-    ap.add_argument("--episodes", type=int, default=100, help="episodes per world")
-    ap.add_argument("--seed", type=int, default=0, help="seed of the start perturbations")
-    ap.add_argument("--start-noise", type=float, default=None,
-                    help="start perturbation, +-m per horizontal axis (refused if it can leave the arena or "
-                         "start inside a cylinder)")
-    ap.add_argument("--max-steps", type=int, default=None, help="control steps per episode (default: config)")
-    ap.add_argument("--latency", type=float, default=None,
-                    help="observation and action latency, s each, 0-1 (rounded to 20 ms control periods)")
-    ap.add_argument("--randomize", action="store_true",
-                    help="keep the checkpoint's training randomisation (default: the nominal drone, exact sensors)")
-    ap.add_argument("--hold", type=float, default=0.0,
-                    help="keep flying this long (s) after arrival and report the goal overshoot")
-    ap.add_argument("--json", type=Path, help="write the metrics here (schema: docs/eval.md)")
-    ap.add_argument("--plot", type=Path, help="Figure 12/13b-style plot of the first world (PNG)")
-    ap.add_argument("--video", type=Path, help="MP4 of episode 0 of the first world (chase + top views)")
-    ap.add_argument("--video-size", type=int, nargs=2, default=(640, 480), metavar=("W", "H"),
-                    help="pixels of each of the two views, within the model's offscreen buffer (1280 x 720)")
-    args = ap.parse_args(argv)
+    Raises:
+        UsageError: naming the flag whose value cannot work (one line, before anything is built).
+    """
+    from drone_nav.usage import UsageError, check_output_file
+
+    args = tyro.cli(EvalArgs, prog="python -m drone_nav.eval", description=HELP,
+                    args=sys.argv[1:] if argv is None else list(argv))
     if args.checkpoint is None and args.baseline is None:
-        ap.error("give --checkpoint and/or --baseline pid")
+        raise UsageError("--checkpoint", "give --checkpoint and/or --baseline pid|expert")
     if args.episodes < 1:
-        ap.error(f"--episodes: must be >= 1, got {args.episodes}")
+        raise UsageError("--episodes", f"must be >= 1, got {args.episodes}")
     if not (math.isfinite(args.hold) and args.hold >= 0.0):
-        ap.error(f"--hold: must be >= 0 s, got {args.hold}")
+        raise UsageError("--hold", f"must be >= 0 s, got {args.hold}")
     if args.moving < 0:
-        ap.error(f"--moving: must be >= 0 cylinders, got {args.moving}")
+        raise UsageError("--moving", f"must be >= 0 cylinders, got {args.moving}")
     if not (math.isfinite(args.moving_speed) and args.moving_speed >= 0.0):
-        ap.error(f"--moving-speed: must be a finite speed >= 0 m/s, got {args.moving_speed}")
+        raise UsageError("--moving-speed", f"must be a finite speed >= 0 m/s, got {args.moving_speed}")
     if args.start_noise is not None and not (math.isfinite(args.start_noise) and args.start_noise >= 0.0):
-        ap.error(f"--start-noise: must be a finite distance >= 0 m, got {args.start_noise}")
+        raise UsageError("--start-noise", f"must be a finite distance >= 0 m, got {args.start_noise}")
     if args.max_steps is not None and args.max_steps < 1:
-        ap.error(f"--max-steps: must be >= 1 control step, got {args.max_steps}")
+        raise UsageError("--max-steps", f"must be >= 1 control step, got {args.max_steps}")
     if args.latency is not None and not (math.isfinite(args.latency) and 0.0 <= args.latency <= 1.0):
-        ap.error(f"--latency: must be in [0, 1] s, got {args.latency}")
+        raise UsageError("--latency", f"must be in [0, 1] s, got {args.latency}")
     if args.baseline_speed is not None and not (math.isfinite(args.baseline_speed) and args.baseline_speed > 0.0):
-        ap.error(f"--baseline-speed: must be a finite speed > 0 m/s, got {args.baseline_speed}")
+        raise UsageError("--baseline-speed", f"must be a finite speed > 0 m/s, got {args.baseline_speed}")
     if args.baseline_speed is not None and args.baseline is None:
-        ap.error("--baseline-speed: needs --baseline pid or --baseline expert")
+        raise UsageError("--baseline-speed", "needs --baseline pid or --baseline expert")
     if min(args.video_size) < 1:
-        ap.error(f"--video-size: W and H must be >= 1 pixel, got {' '.join(map(str, args.video_size))}")
+        raise UsageError("--video-size", f"W and H must be >= 1 pixel, got {' '.join(map(str, args.video_size))}")
     if sum(x is not None for x in (args.layout, args.style, args.suite)) > 1:
-        ap.error("give at most one of --layout, --style, --suite")
+        raise UsageError("--layout", "give at most one of --layout, --style, --suite")
     from drone_nav.config.world import WORLD_STYLES
 
     if args.style is not None and args.style not in WORLD_STYLES:
-        ap.error(f"--style: unknown style {args.style!r} (one of {', '.join(WORLD_STYLES)})")
-    from drone_nav.usage import UsageError, check_output_file
-
-    try:
-        for flag in ("json", "plot", "video"):
-            if getattr(args, flag) is not None:
-                check_output_file(f"--{flag}", getattr(args, flag))
-    except UsageError as err:
-        ap.error(str(err))
+        raise UsageError("--style", f"unknown style {args.style!r} (one of {', '.join(WORLD_STYLES)})")
+    for flag in ("json", "plot", "video"):
+        if getattr(args, flag) is not None:
+            check_output_file(f"--{flag}", getattr(args, flag))
     return args
 
 
@@ -167,7 +193,7 @@ def _suite_items(text: str) -> list[tuple[str, int]]:
     return out
 
 
-def _worlds(args: argparse.Namespace, fallback: Any) -> list[Any]:
+def _worlds(args: EvalArgs, fallback: Any) -> list[Any]:
     import numpy as np
 
     from drone_nav.config.world import WorldConfig

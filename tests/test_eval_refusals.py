@@ -206,3 +206,53 @@ def test_latency_and_max_steps_reach_the_flights() -> None:
     short = eval_main([*base, "--max-steps", "5"])["worlds"][0]
     assert short["timeout_rate"] == 1.0
     assert [e["time_s"] for e in short["episodes_detail"]] == pytest.approx([0.1, 0.1])
+
+
+def test_every_option_keeps_its_name_and_default(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The eval CLI moved from argparse to tyro: the documented command lines still parse to the same values."""
+    monkeypatch.chdir(tmp_path)
+    a = _parse(["--baseline", "pid"])
+    assert (a.checkpoint, a.baseline_speed, a.layout, a.style, a.suite, a.start_noise, a.max_steps, a.latency,
+            a.json, a.plot, a.video) == (None,) * 11
+    assert (a.world_seed, a.moving, a.moving_speed, a.episodes, a.seed, a.hold, a.randomize, tuple(a.video_size)) == \
+        (0, 0, 1.0, 100, 0, 0.0, False, (640, 480))
+    a = _parse(["--checkpoint", "c.pt", "--baseline", "expert", "--baseline-speed", "4", "--style", "lattice",
+                "--world-seed", "3", "--moving", "2", "--moving-speed", "1.5", "--episodes", "7", "--seed", "2",
+                "--start-noise", "0.5", "--max-steps", "50", "--latency", "0.02", "--randomize", "--hold", "1",
+                "--json", "m.json", "--plot", "f.png", "--video", "v.mp4", "--video-size", "320", "240"])
+    assert (a.checkpoint, a.baseline, a.baseline_speed, a.style, a.world_seed, a.moving, a.moving_speed) == \
+        (Path("c.pt"), "expert", 4.0, "lattice", 3, 2, 1.5)
+    assert (a.episodes, a.seed, a.start_noise, a.max_steps, a.latency, a.randomize, a.hold) == \
+        (7, 2, 0.5, 50, 0.02, True, 1.0)
+    assert (a.json, a.plot, a.video, tuple(a.video_size)) == (Path("m.json"), Path("f.png"), Path("v.mp4"), (320, 240))
+    assert _parse(["--baseline", "pid", "--suite", "random:0,lattice:3"]).suite == "random:0,lattice:3"
+    assert list(tmp_path.iterdir()) == []
+
+
+def _option_help(out: str, flag: str) -> str:
+    """The help text of ``flag`` in a tyro ``--help`` box, on one line."""
+    rows = [ln.strip("│ ") for ln in out.splitlines()]
+    start = next(i for i, r in enumerate(rows) if r.startswith(f"{flag} "))
+    end = next((i for i in range(start + 1, len(rows)) if rows[i].startswith("--")), len(rows))
+    return " ".join(" ".join(rows[start:end]).split())
+
+
+def test_eval_and_train_help_share_one_style_with_units(capsys: pytest.CaptureFixture[str]) -> None:
+    from drone_nav.train import main as train_main
+
+    with pytest.raises(SystemExit) as exc:
+        _parse(["--help"])
+    assert exc.value.code == 0
+    ev = capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        train_main(["--help"])
+    tr = capsys.readouterr().out
+    for out in (ev, tr):
+        # tyro's layout (a box on a terminal, plain text otherwise), with the defaults shown
+        assert any(ln.strip(" │╭╮─-") == "options" for ln in out.splitlines()) and "(default: " in out
+    assert ev.startswith("usage: python -m drone_nav.eval ")
+    units = {"--baseline-speed": "m/s", "--moving-speed": "m/s", "--start-noise": "+-m", "--max-steps": "20 ms",
+             "--latency": "s each", "--hold": ", s.", "--video-size": "Pixels", "--episodes": "per world"}
+    for flag, unit in units.items():
+        assert unit in _option_help(ev, flag), (flag, _option_help(ev, flag))
+    assert "(default: 640 480)" in _option_help(ev, "--video-size")
