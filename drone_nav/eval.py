@@ -121,7 +121,10 @@ class EvalArgs:
     plot: Path | None = None
     """Figure 12/13b-style plot of the first world (PNG)."""
     video: Path | None = None
-    """MP4 of episode 0 of the first world (50 fps, real time)."""
+    """MP4 of episode 0 of the first world (50 fps, real time; views: --video-view)."""
+    video_view: Literal["both", "chase", "top"] = "both"
+    """Views in the video: the chase camera and the top view (with the trail flown so far) side by side,
+    or one of them."""
     video_size: Annotated[tuple[int, int], tyro.conf.arg(metavar="W H")] = (640, 480)
     """Pixels of each view, within the model's offscreen buffer (1280 x 720)."""
 
@@ -433,7 +436,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     if args.video is not None:
         from drone_nav.render import render_frames, write_video
 
-        frames = render_frames(first_flights[primary], 0, *args.video_size)
+        frames = render_frames(first_flights[primary], 0, *args.video_size, view=args.video_view)
         write_video(frames, args.video)
         print(f"video: {args.video} ({len(frames)} frames at 50 fps)")
     return doc

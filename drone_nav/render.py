@@ -5,6 +5,7 @@ Set ``MUJOCO_GL=egl`` (or ``osmesa``) before importing mujoco for headless machi
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -17,16 +18,57 @@ from drone_nav.config import DroneConfig
 from drone_nav.flights import Flights
 from drone_nav.world.build import build_model
 
+VIEWS: dict[str, tuple[str, ...]] = {"both": (names.CHASE_CAMERA, names.TOP_CAMERA), "chase": (names.CHASE_CAMERA,),
+                                     "top": (names.TOP_CAMERA,)}
+"""Video views (``eval --video-view``) -> the cameras drawn side by side, left to right."""
+TRAIL_RGBA = (1.0, 0.4, 0.0, 1.0)
+"""Colour of the trail flown so far in the top view (orange)."""
+TRAIL_RADIUS = 0.08
+"""Radius of the trail's capsules, m (about 3 px wide at 240 px over a 14 m arena)."""
+TRAIL_SEGMENTS = 200
+"""Most capsules a trail is drawn with (longer episodes are subsampled; the newest point is always kept)."""
 
-def render_frames(flights: Flights, episode: int = 0, width: int = 640, height: int = 480,
-                  cameras: Sequence[str] = (names.CHASE_CAMERA, names.TOP_CAMERA), drone_cfg: DroneConfig | None = None,
-                  progress: bool = True, max_frames: int | None = None) -> list[np.ndarray]:
-    """Frames (H, len(cameras) * W, 3) uint8 of one recorded episode, one per control step (50 fps).
 
-    The views are side by side: by default the chase camera and the top-down view. Shadows are off.
-    Raises ValueError for a size outside the offscreen buffer (:func:`drone_nav.gl.check_size`) and
-    :class:`drone_nav.gl.RenderError` when no OpenGL backend works.
+def trail_points(pos: np.ndarray, t: int, max_segments: int = TRAIL_SEGMENTS) -> np.ndarray:
+    """Points (K, 3) m of the path flown up to control step ``t`` of ``pos`` (T, 3): every step, or every
+    k-th so that at most ``max_segments`` segments join them; always starts at step 0 and ends at step t."""
+    stride = max(1, -(-t // max_segments))
+    idx = np.unique(np.append(np.arange(0, t + 1, stride), t))
+    return pos[idx]
+
+
+def add_trail(scene: mujoco.MjvScene, points: np.ndarray, rgba: Sequence[float] = TRAIL_RGBA,
+              radius: float = TRAIL_RADIUS) -> int:
+    """Append capsules joining consecutive ``points`` (K, 3) m to ``scene`` (after ``update_scene``), as far as
+    the scene's geom buffer allows; returns how many were added."""
+    added = 0
+    colour = np.asarray(rgba, dtype=np.float32)
+    for a, b in itertools.pairwise(points):
+        if scene.ngeom >= scene.maxgeom:
+            break
+        if np.linalg.norm(b - a) < 1e-6:  # hovering: nothing to draw
+            continue
+        g = scene.geoms[scene.ngeom]
+        mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), np.eye(3).ravel(), colour)
+        mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_CAPSULE, radius, a.astype(np.float64), b.astype(np.float64))
+        g.category = mujoco.mjtCatBit.mjCAT_DECOR
+        scene.ngeom += 1
+        added += 1
+    return added
+
+
+def render_frames(flights: Flights, episode: int = 0, width: int = 640, height: int = 480, view: str = "both",
+                  drone_cfg: DroneConfig | None = None, progress: bool = True, max_frames: int | None = None,
+                  trail: bool = True) -> list[np.ndarray]:
+    """Frames (H, V * W, 3) uint8 of one recorded episode, one per control step (50 fps).
+
+    ``view`` (:data:`VIEWS`): 'both' = the chase camera and the orthographic top view side by side (V = 2),
+    'chase' or 'top' alone (V = 1). With ``trail`` the top view draws the path flown so far (:func:`add_trail`).
+    Shadows are off. Raises ValueError for an unknown view or a size outside the offscreen buffer
+    (:func:`drone_nav.gl.check_size`) and :class:`drone_nav.gl.RenderError` when no OpenGL backend works.
     """
+    if view not in VIEWS:
+        raise ValueError(f"view must be one of {', '.join(VIEWS)}, got {view!r}")
     world = flights.worlds[episode]
     model = build_model(world, drone_cfg, n_mover_slots=flights.mocap.shape[2]).model
     renderer = gl.make_renderer(model, width, height)
@@ -48,9 +90,11 @@ def render_frames(flights: Flights, episode: int = 0, width: int = 640, height: 
             mujoco.mj_comPos(model, data)  # subtree centres of mass: the tracking camera follows them
             mujoco.mj_camlight(model, data)
             views = []
-            for cam in cameras:
+            for cam in VIEWS[view]:
                 renderer.update_scene(data, camera=cam)
                 renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+                if trail and cam == names.TOP_CAMERA:
+                    add_trail(renderer.scene, trail_points(flights.pos[episode], t))
                 views.append(renderer.render())
             frames.append(np.concatenate(views, axis=1))
     finally:

@@ -171,6 +171,61 @@ def test_video_of_a_flight(tmp_path: Path, offscreen_gl: None) -> None:
     assert out.stat().st_size > 1000 and not list(tmp_path.glob(".*tmp*"))
 
 
+def _trail_pixels(frame: np.ndarray) -> int:
+    """Pixels of the trail's orange (lit: red high, green about half of it, little blue)."""
+    r, g, b = (frame[..., k].astype(int) for k in range(3))
+    return int(((r > 120) & (g > 0.2 * r) & (g < 0.75 * r) & (b < 0.45 * r)).sum())
+
+
+@pytest.fixture(scope="module")
+def baseline_flight() -> object:
+    return fly(NavCore(default_world(), 1, seed=0), BaselinePilot())
+
+
+@pytest.mark.render
+def test_top_view_draws_the_trail_flown_so_far(baseline_flight: object, offscreen_gl: None) -> None:
+    from drone_nav.render import render_frames
+
+    top = render_frames(baseline_flight, 0, 160, 120, view="top", progress=False, max_frames=60)
+    assert len(top) == 60 and top[0].shape == (120, 160, 3)
+    counts = [_trail_pixels(top[t]) for t in (0, 40, 59)]  # the drone has flown 0, ~0.8 and ~2.4 m
+    assert counts[0] == 0 < counts[1] < counts[2] and counts[2] > 20  # it grows as the drone flies
+    bare = render_frames(baseline_flight, 0, 160, 120, view="top", progress=False, max_frames=60, trail=False)
+    assert _trail_pixels(bare[59]) == 0 and not np.array_equal(bare[59], top[59])
+
+
+@pytest.mark.render
+def test_video_views_are_the_chase_and_top_cameras(baseline_flight: object, offscreen_gl: None) -> None:
+    import typing
+
+    from drone_nav.eval import EvalArgs
+    from drone_nav.render import VIEWS, render_frames
+
+    assert set(typing.get_args(typing.get_type_hints(EvalArgs)["video_view"])) == set(VIEWS)
+    kw = {"progress": False, "max_frames": 60}
+    both = render_frames(baseline_flight, 0, 160, 120, view="both", **kw)[-1]
+    chase = render_frames(baseline_flight, 0, 160, 120, view="chase", **kw)[-1]
+    top = render_frames(baseline_flight, 0, 160, 120, view="top", **kw)[-1]
+    assert both.shape == (120, 320, 3) and chase.shape == top.shape == (120, 160, 3)
+    np.testing.assert_array_equal(both[:, :160], chase)  # chase on the left, top on the right
+    np.testing.assert_array_equal(both[:, 160:], top)
+    assert _trail_pixels(chase) == 0 < _trail_pixels(top)  # the trail is the top view's
+    with pytest.raises(ValueError, match="view must be one of"):
+        render_frames(baseline_flight, 0, 96, 64, view="side", **kw)
+
+
+@pytest.mark.render
+def test_eval_video_view_option(tmp_path: Path, offscreen_gl: None) -> None:
+    import imageio.v2 as imageio
+
+    for view, width in (("top", 96), ("both", 192)):
+        out = tmp_path / f"{view}.mp4"
+        eval_main(["--baseline", "pid", "--episodes", "1", "--max-steps", "5", "--video", str(out),
+                   "--video-size", "96", "64", "--video-view", view])
+        with imageio.get_reader(out) as r:
+            assert tuple(r.get_meta_data()["size"]) == (width, 64) and r.count_frames() == 6
+
+
 def test_plot_labels_each_pilot_by_what_it_is(checkpoint: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                               capsys: pytest.CaptureFixture[str]) -> None:
     """Figure 12's legend names the pilots ('--baseline expert' is the map-aware expert, not 'baseline')."""
