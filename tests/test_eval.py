@@ -18,7 +18,7 @@ from drone_nav.envs.core import NavCore
 from drone_nav.eval import main as eval_main
 from drone_nav.flights import fly, summarize
 from drone_nav.rl.checkpoint import CheckpointError
-from drone_nav.rl.policy import PolicyPilot, export_onnx, export_torchscript
+from drone_nav.rl.policy import PolicyPilot, export_onnx, export_program
 from drone_nav.train import main as train_main
 from drone_nav.world import default_world
 
@@ -149,15 +149,28 @@ def test_corrupt_checkpoint_is_refused(tmp_path: Path) -> None:
 
 
 def test_exports_reproduce_the_actor(checkpoint: Path, tmp_path: Path) -> None:
+    """Both exports (torch.export program, ONNX through the torch.export-based exporter) give the actor's mean
+    action for raw observations, at any batch size, and neither uses a deprecated torch path."""
+    import warnings
+
     pilot = PolicyPilot.from_checkpoint(checkpoint)
     obs = np.random.default_rng(0).normal(0.0, 5.0, (512, pilot.env_cfg.obs_dim)).astype(np.float32)
     ref = pilot.act(obs)
-    ts = torch.jit.load(str(export_torchscript(pilot, tmp_path / "policy.ts")))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        program = export_program(pilot, tmp_path / "policy.pt2")
+        onnx_path = export_onnx(pilot, tmp_path / "policy.onnx")
+    stale = [str(w.message)[:120] for w in caught if issubclass(w.category, DeprecationWarning | FutureWarning)]
+    assert stale == []
+    loaded = torch.export.load(str(program)).module()
     with torch.no_grad():
-        np.testing.assert_allclose(ts(torch.as_tensor(obs)).numpy(), ref, atol=1e-5)
+        np.testing.assert_allclose(loaded(torch.as_tensor(obs)).numpy(), ref, atol=1e-5)
+        np.testing.assert_allclose(loaded(torch.as_tensor(obs[:1])).numpy(), ref[:1], atol=1e-5)
     ort = pytest.importorskip("onnxruntime")
-    sess = ort.InferenceSession(str(export_onnx(pilot, tmp_path / "policy.onnx")))
+    sess = ort.InferenceSession(str(onnx_path))
     np.testing.assert_allclose(sess.run(None, {"observation": obs})[0], ref, atol=1e-5)
+    np.testing.assert_allclose(sess.run(None, {"observation": obs[:1]})[0], ref[:1], atol=1e-5)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["policy.onnx", "policy.pt2"]  # no temporary files left
 
 
 @pytest.mark.render

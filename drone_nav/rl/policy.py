@@ -4,7 +4,7 @@
 deterministic exploration (the mean action; the critic and optimiser are not loaded).
 :class:`DeterministicPolicy` is the same map as one plain ``nn.Module`` with the observation
 normalisation folded in, ``obs (B, obs_dim) float32 -> action (B, 2) in [-1, 1]``, which
-:func:`export_onnx` and :func:`export_torchscript` write out.
+:func:`export_onnx` (``python -m drone_nav.export``) and :func:`export_program` write out.
 """
 
 from __future__ import annotations
@@ -116,23 +116,65 @@ class PolicyPilot:
         return DeterministicPolicy(mlp, self.loc, self.scale, self.ppo_cfg.distribution == "tanh_normal").eval()
 
 
-def export_onnx(pilot: PolicyPilot, path: str | os.PathLike[str]) -> Path:
-    """Write the deterministic policy as ONNX (input "observation" (B, obs_dim), output "action" (B, 2))."""
-    path = Path(path)
+class _QuietExporter:
+    """Silence what torch's exporter says about itself, not about our model: its registry logs a warning per
+    torchvision op it skips (torchvision is not a dependency), and torch.export's own pytree code trips one of
+    torch's FutureWarnings. Anything else it says still comes through."""
+
+    def __enter__(self) -> None:
+        import logging
+        import warnings
+
+        self._log = logging.getLogger("torch.onnx._internal.exporter._registration")
+        self._level = self._log.level
+        self._log.setLevel(logging.ERROR)
+        self._warnings = warnings.catch_warnings()
+        self._warnings.__enter__()
+        warnings.filterwarnings("ignore", message=r"`isinstance\(treespec, LeafSpec\)` is deprecated",
+                                category=FutureWarning)
+
+    def __exit__(self, *exc: object) -> None:
+        self._warnings.__exit__(*exc)
+        self._log.setLevel(self._level)
+
+
+def onnx_model_bytes(pilot: PolicyPilot) -> bytes:
+    """The deterministic policy as a serialised ONNX model, from torch's ``torch.export``-based exporter
+    (``torch.onnx.export(..., dynamo=True)``; needs ``onnxscript``, the ``export`` extra): input
+    ``"observation"`` (batch, obs_dim) float32, raw (the normalisation is folded in), output ``"action"``
+    (batch, 2) in [-1, 1]; the batch size is dynamic; weights inside the model (no external data file)."""
     module = pilot.deterministic_module()
-    dummy = torch.zeros(1, pilot.env_cfg.obs_dim)
-    tmp = path.with_name(f".{path.name}.tmp")
-    torch.onnx.export(module, (dummy,), str(tmp), input_names=["observation"], output_names=["action"],
-                      dynamic_axes={"observation": {0: "batch"}, "action": {0: "batch"}}, dynamo=False)
-    tmp.replace(path)
+    example = torch.zeros(2, pilot.env_cfg.obs_dim)  # batch 2: a batch of 1 would be specialised
+    with _QuietExporter():
+        program = torch.onnx.export(module, (example,), input_names=["observation"], output_names=["action"],
+                                    dynamic_shapes=({0: torch.export.Dim("batch")},), dynamo=True,
+                                    external_data=False, verbose=False)
+    return program.model_proto.SerializeToString()
+
+
+def export_onnx(pilot: PolicyPilot, path: str | os.PathLike[str]) -> Path:
+    """Write the deterministic policy as ONNX (:func:`onnx_model_bytes`) to ``path``, atomically (a temporary
+    file in the same directory, then a rename: nothing half-written if anything fails)."""
+    from drone_nav.world.files import atomic_write
+
+    path = Path(path)
+    atomic_write(path, onnx_model_bytes(pilot))
     return path
 
 
-def export_torchscript(pilot: PolicyPilot, path: str | os.PathLike[str]) -> Path:
-    """Write the deterministic policy as a TorchScript module (``torch.jit.load(path)(obs)``)."""
+def export_program(pilot: PolicyPilot, path: str | os.PathLike[str]) -> Path:
+    """Write the deterministic policy as a ``torch.export`` program (``.pt2``), atomically; run it with
+    ``torch.export.load(path).module()(obs)`` (obs (B, obs_dim) float32, B dynamic)."""
+    import io
+
+    from drone_nav.world.files import atomic_write
+
     path = Path(path)
-    scripted = torch.jit.trace(pilot.deterministic_module(), torch.zeros(1, pilot.env_cfg.obs_dim))
-    tmp = path.with_name(f".{path.name}.tmp")
-    scripted.save(str(tmp))
-    tmp.replace(path)
+    example = torch.zeros(2, pilot.env_cfg.obs_dim)
+    program = torch.export.export(pilot.deterministic_module(), (example,),
+                                  dynamic_shapes=({0: torch.export.Dim("batch")},))
+    buf = io.BytesIO()
+    with _QuietExporter():
+        torch.export.save(program, buf)
+    atomic_write(path, buf.getvalue())
     return path
