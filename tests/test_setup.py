@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
 import subprocess
@@ -34,7 +35,9 @@ def test_readme_set_up_is_two_commands_and_ci_runs_the_test_one() -> None:
 @pytest.mark.skipif(shutil.which("make") is None, reason="make is not installed")
 def test_make_sets_up_torch_pin_first_then_the_extras_then_runs() -> None:
     def dry(*argv: str) -> list[str]:
-        out = subprocess.run(["make", "-n", "-B", *argv], cwd=REPO, capture_output=True, text=True, timeout=60)
+        env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MAKELEVEL", "MFLAGS", "ARGS")}  # under make
+        out = subprocess.run(["make", "--no-print-directory", "-n", "-B", *argv], cwd=REPO, env=env,
+                             capture_output=True, text=True, timeout=60)
         assert out.returncode == 0, out.stderr
         return out.stdout.splitlines()
 
@@ -44,6 +47,6 @@ def test_make_sets_up_torch_pin_first_then_the_extras_then_runs() -> None:
     assert torch < extras and "-c .venv/constraints.txt" in lines[extras]
     assert any("apt-get install -y" in ln and "libegl1 libegl-mesa0 libgl1-mesa-dri libosmesa6" in ln for ln in lines)
     assert lines[-1] == ".venv/bin/python -m drone_nav.train --stop-after 1"
-    assert dry("test")[-1] == ".venv/bin/python -m pytest -q "
+    assert dry("test", "ARGS=")[-1] == ".venv/bin/python -m pytest -q "
     extras_declared = (REPO / "pyproject.toml").read_text().split("[project.optional-dependencies]")[1].split("\n[")[0]
     assert {ln.split("=")[0].strip() for ln in extras_declared.splitlines() if "=" in ln} == {"dev", "export", "ray"}
