@@ -35,7 +35,8 @@ def test_readme_set_up_is_two_commands_and_ci_runs_the_test_one() -> None:
 @pytest.mark.skipif(shutil.which("make") is None, reason="make is not installed")
 def test_make_sets_up_torch_pin_first_then_the_extras_then_runs() -> None:
     def dry(*argv: str) -> list[str]:
-        env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MAKELEVEL", "MFLAGS", "ARGS")}  # under make
+        skip = ("MAKEFLAGS", "MAKELEVEL", "MFLAGS", "ARGS")  # set when this runs under make test
+        env = {k: v for k, v in os.environ.items() if k not in skip}
         out = subprocess.run(["make", "--no-print-directory", "-n", "-B", *argv], cwd=REPO, env=env,
                              capture_output=True, text=True, timeout=60)
         assert out.returncode == 0, out.stderr
