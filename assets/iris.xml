@@ -12,7 +12,7 @@
 
   <custom>
     <!-- Filled by drone_nav.airframe from the config; must be the model's first two numerics. -->
-    <numeric name="drone_nav_rotor" size="29"/>
+    <numeric name="drone_nav_rotor" size="32"/>
     <numeric name="drone_nav_control" size="40"/>
   </custom>
 
@@ -41,9 +41,13 @@
 
     <body name="drone" pos="0 0 1" childclass="drone">
       <freejoint name="drone_free"/>
-      <!-- Frame: 1.5 kg. Table 1 inertia (0.0347563, 0.0458929, 0.0977) violates Ixx+Iyy>=Izz;
-           this is its smallest valid correction (see assets/README.md). -->
-      <inertial pos="0 0 0" mass="1.5" diaginertia="0.0404399 0.0515765 0.0920164"/>
+      <!-- One rigid body: the 1.5 kg frame plus four 0.005 kg rotor disks (r 0.1 m, 0.01 m thick) at the
+           hubs below, folded together by the parallel-axis theorem (drone_nav.airframe.rigid_body):
+           1.52 kg, centre of mass 0.000302632 m above the frame's centre. The frame's own inertia is
+           Table 1's (0.0347563, 0.0458929, 0.0977) corrected to satisfy Ixx+Iyy>=Izz, i.e.
+           (0.0404399, 0.0515765, 0.0920164) (see assets/README.md). Rotor bodies of their own would
+           carry the same dynamics at 1.25x the cost per physics step. -->
+      <inertial pos="0 0 0.000302632" mass="1.52" diaginertia="0.0411533 0.0522899 0.093422"/>
       <geom name="drone_frame" type="box" size="0.235 0.235 0.055"/>
       <geom class="drone_visual" type="capsule" fromto="-0.180666 -0.180666 0.01 0.180666 0.180666 0.01" size="0.012"/>
       <geom class="drone_visual" type="capsule" fromto="-0.180666 0.180666 0.01 0.180666 -0.180666 0.01" size="0.012"/>
@@ -55,25 +59,13 @@
       <geom name="rotor2_disk" type="cylinder" pos="0.180666 -0.180666 0.023" size="0.1 0.005" rgba="0.8 0.8 0.85 0.6"/>
       <geom name="rotor3_disk" type="cylinder" pos="-0.180666 -0.180666 0.023" size="0.1 0.005" rgba="0.3 0.3 0.35 0.6"/>
       <geom name="rotor4_disk" type="cylinder" pos="-0.180666 0.180666 0.023" size="0.1 0.005" rgba="0.3 0.3 0.35 0.6"/>
-      <!-- Rotors: hubs at (+-arm/sqrt2, +-arm/sqrt2, 0.023), arm = wheel base / 2 = 0.2555 m.
+      <!-- Rotor thrust sites: hubs at (+-arm/sqrt2, +-arm/sqrt2, 0.023), arm = wheel base / 2 = 0.2555 m.
            1 front-left and 3 rear-right spin clockwise (yaw reaction +z): gear yaw = +km;
            2 front-right and 4 rear-left counter-clockwise: gear yaw = -km. -->
-      <body name="rotor1" pos="0.180666 0.180666 0.023">
-        <inertial pos="0 0 0" mass="0.005" diaginertia="1.25417e-05 1.25417e-05 2.5e-05"/>
-        <site name="rotor1_site" size="0.01"/>
-      </body>
-      <body name="rotor2" pos="0.180666 -0.180666 0.023">
-        <inertial pos="0 0 0" mass="0.005" diaginertia="1.25417e-05 1.25417e-05 2.5e-05"/>
-        <site name="rotor2_site" size="0.01"/>
-      </body>
-      <body name="rotor3" pos="-0.180666 -0.180666 0.023">
-        <inertial pos="0 0 0" mass="0.005" diaginertia="1.25417e-05 1.25417e-05 2.5e-05"/>
-        <site name="rotor3_site" size="0.01"/>
-      </body>
-      <body name="rotor4" pos="-0.180666 0.180666 0.023">
-        <inertial pos="0 0 0" mass="0.005" diaginertia="1.25417e-05 1.25417e-05 2.5e-05"/>
-        <site name="rotor4_site" size="0.01"/>
-      </body>
+      <site name="rotor1_site" pos="0.180666 0.180666 0.023" size="0.01"/>
+      <site name="rotor2_site" pos="0.180666 -0.180666 0.023" size="0.01"/>
+      <site name="rotor3_site" pos="-0.180666 -0.180666 0.023" size="0.01"/>
+      <site name="rotor4_site" pos="-0.180666 0.180666 0.023" size="0.01"/>
     </body>
   </worldbody>
 

@@ -36,8 +36,39 @@ def hub_positions(cfg: DroneConfig) -> np.ndarray:
     return np.array([[a, a, h], [a, -a, h], [-a, -a, h], [-a, a, h]])
 
 
+def rotor_inertia(cfg: DroneConfig) -> np.ndarray:
+    """Principal inertia of one rotor disk about its hub, (3,) kg m^2 (thin disk, thickness
+    2 * ROTOR_HALF_THICKNESS)."""
+    af = cfg.airframe
+    ixx = af.rotor_mass * (3.0 * af.rotor_radius**2 + (2.0 * ROTOR_HALF_THICKNESS) ** 2) / 12.0
+    return np.array([ixx, ixx, 0.5 * af.rotor_mass * af.rotor_radius**2])
+
+
+def rigid_body(cfg: DroneConfig) -> tuple[float, np.ndarray, np.ndarray]:
+    """The frame and its four rotors welded together as one rigid body: mass (kg), centre of mass (3,) m
+    in the body frame, and the inertia tensor about it along the body axes (3, 3) kg m^2 (parallel axes).
+
+    The rotors are rigidly attached (no joints), so one body with these properties has exactly the
+    dynamics of a frame body with four welded rotor bodies; MuJoCo's kinematics, inertia and force passes
+    then run over one body instead of five (about 1.25x faster physics steps, docs/performance.md).
+    """
+    af = cfg.airframe
+    hubs = hub_positions(cfg)
+    mass = af.mass + 4.0 * af.rotor_mass
+    com = af.rotor_mass * hubs.sum(axis=0) / mass  # the frame's own centre of mass is the body origin
+    inertia = np.diag(np.asarray(af.inertia, float)) + af.mass * (com @ com * np.eye(3) - np.outer(com, com))
+    for hub in hubs:
+        r = hub - com
+        inertia += np.diag(rotor_inertia(cfg)) + af.rotor_mass * (r @ r * np.eye(3) - np.outer(r, r))
+    return mass, com, inertia
+
+
 def airframe_spec(cfg: DroneConfig | None = None) -> mujoco.MjSpec:
-    """Load ``iris.xml`` and overwrite its physical parameters with ``cfg`` (default config)."""
+    """Load ``iris.xml`` and overwrite its physical parameters with ``cfg`` (default config).
+
+    The drone is one body: the frame with the four rotors' masses and inertias folded in
+    (:func:`rigid_body`) and their thrust sites at the hubs.
+    """
     cfg = DroneConfig() if cfg is None else cfg
     af = cfg.airframe
     spec = mujoco.MjSpec.from_file(str(assets_dir() / "iris.xml"))
@@ -50,17 +81,16 @@ def airframe_spec(cfg: DroneConfig | None = None) -> mujoco.MjSpec:
     }[cfg.sim.integrator]
     spec.nuserdata = L.STATE_SIZE
     body = spec.body(names.BODY)
-    body.mass = af.mass
-    body.inertia = list(af.inertia)
+    mass, com, inertia = rigid_body(cfg)
+    if np.any(np.abs(inertia - np.diag(np.diag(inertia))) > 1e-15):  # hubs symmetric in x and y
+        raise ValueError("drone_nav: the rotor layout gives a non-diagonal inertia tensor")
+    body.mass = mass
+    body.ipos = com.tolist()
+    body.inertia = np.diag(inertia).tolist()
     body.explicitinertial = True
     spec.geom(names.FRAME_GEOM).size = [0.5 * af.body_size[0], 0.5 * af.body_size[1], 0.5 * af.body_size[2]]
-    # Thin disk of thickness 2 * ROTOR_HALF_THICKNESS.
-    rotor_inertia_xx = af.rotor_mass * (3.0 * af.rotor_radius**2 + (2.0 * ROTOR_HALF_THICKNESS) ** 2) / 12.0
     for i, hub in enumerate(hub_positions(cfg)):
-        rb = spec.body(names.ROTOR_BODIES[i])
-        rb.pos = hub.tolist()
-        rb.mass = af.rotor_mass
-        rb.inertia = [rotor_inertia_xx, rotor_inertia_xx, 0.5 * af.rotor_mass * af.rotor_radius**2]
+        spec.site(names.ROTOR_SITES[i]).pos = hub.tolist()
         disk = spec.geom(names.ROTOR_GEOMS[i])
         disk.pos = hub.tolist()
         disk.size = [af.rotor_radius, ROTOR_HALF_THICKNESS, 0.0]
@@ -75,7 +105,8 @@ def airframe_spec(cfg: DroneConfig | None = None) -> mujoco.MjSpec:
 def write_params(model: mujoco.MjModel, cfg: DroneConfig | None = None) -> None:
     """Fill the rotor and controller parameter vectors of a compiled model (in place).
 
-    The controller's nominal mass is the compiled total mass of the drone's subtree (frame + rotors).
+    The controller's nominal mass is the compiled total mass of the drone's subtree (frame + rotors); the
+    rotor model gets the body's centre of mass (where MuJoCo applies its drag wrench).
     """
     cfg = DroneConfig() if cfg is None else cfg
     af, cc = cfg.airframe, cfg.controller
@@ -93,6 +124,7 @@ def write_params(model: mujoco.MjModel, cfg: DroneConfig | None = None) -> None:
     rp[L.R_DRAG], rp[L.R_ROLL] = af.rotor_drag, af.rolling_moment
     rp[L.R_HUB:L.R_HUB + 12] = hub_positions(cfg).ravel()
     rp[L.R_SPIN:L.R_SPIN + 4] = MIX_Y
+    rp[L.R_COM:L.R_COM + 3] = model.body_ipos[body_id]
     for i in range(1, 4):
         if model.actuator(names.THRUST_ACTUATORS[i]).id != rp[L.R_CTRL] + i:
             raise ValueError("thrust actuators must be consecutive, in rotor order")

@@ -6,17 +6,16 @@ Code reads MuJoCo state by these names (``model.body(names.BODY)``), never by ar
 from __future__ import annotations
 
 BODY = "drone"
-"""The quadrotor's root body (carries the frame's inertia)."""
+"""The quadrotor: one rigid body carrying the frame's and the four rotors' mass and inertia."""
 JOINT = "drone_free"
 """The free joint of :data:`BODY`: qpos = (x, y, z, qw, qx, qy, qz), qvel = (v_world, omega_body)."""
 FRAME_GEOM = "drone_frame"
 """Collision box of the frame, 0.47 x 0.47 x 0.11 m."""
 IMU_SITE = "imu"
 """Site at the centre of mass carrying the onboard and motion-capture sensors."""
-ROTOR_BODIES = ("rotor1", "rotor2", "rotor3", "rotor4")
-"""Rotor bodies, numbered as in the paper's mixer (Eq. 10)."""
 ROTOR_SITES = ("rotor1_site", "rotor2_site", "rotor3_site", "rotor4_site")
-"""Thrust application points (rotor hubs), z axis = thrust direction."""
+"""Thrust application points (rotor hubs, sites of :data:`BODY`), numbered as in the paper's mixer (Eq. 10);
+z axis = thrust direction. The rotors have no bodies: their masses are folded into :data:`BODY`."""
 ROTOR_GEOMS = ("rotor1_disk", "rotor2_disk", "rotor3_disk", "rotor4_disk")
 """Rotor disks (collision cylinders, radius 0.1 m)."""
 THRUST_ACTUATORS = ("thrust1", "thrust2", "thrust3", "thrust4")

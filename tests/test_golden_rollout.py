@@ -48,8 +48,8 @@ def rollout(case: str) -> dict[str, np.ndarray]:
     core = _core(case)
     rng = np.random.default_rng(1234)
     out: dict[str, list[np.ndarray]] = {"obs0": [core.reset()], "obs": [], "reward": [], "code": [], "reset_obs": []}
-    for k in range(STEPS):
-        # Biased towards +x (the goal side) so that arrivals and collisions happen within the rollout.
+    for _ in range(STEPS):
+        # Biased towards +x so that collisions and timeouts (with resets) happen within the rollout.
         a = np.clip(rng.normal([0.6, 0.0], 0.7, (core.nsim, 2)), -1.5, 1.5)
         obs, reward, terms, code = core.step(a)
         out["obs"].append(obs)
@@ -73,11 +73,15 @@ def test_rollout_matches_recorded_arrays(case: str, golden: dict[str, np.ndarray
     now = rollout(case)
     keys = sorted(k[len(case) + 1:] for k in golden if k.startswith(case + "/"))
     assert keys == sorted(now), f"{case}: recorded {keys}, now {sorted(now)}"
-    # Every outcome code exactly; continuous values to 1e-9 (bit-exact before/after on this machine, but a
-    # different BLAS or MuJoCo build may round the last digit differently).
+    # Every outcome code exactly; continuous values to rounding: the one-body drone (issue 16) has the
+    # multi-body drone's dynamics in exact arithmetic but rounds differently (float64 differences up to
+    # ~2e-9 after 120 steps, i.e. a float32 observation may flip its last bit or two). A change of the
+    # physics or the task shows as >= 1e-5 (omitting the drag wrench's centre-of-mass shift: 1e-5 in the
+    # rewards, up to 7e-3 in the observations).
     np.testing.assert_array_equal(now["code"], golden[f"{case}/code"], err_msg=case)
     for k in keys:
-        np.testing.assert_allclose(now[k], golden[f"{case}/{k}"], rtol=0, atol=1e-9, err_msg=f"{case}/{k}")
+        tol = 1e-6 if now[k].dtype == np.float32 else 1e-7
+        np.testing.assert_allclose(now[k], golden[f"{case}/{k}"], rtol=tol, atol=tol, err_msg=f"{case}/{k}")
 
 
 def test_recorded_rollouts_end_episodes() -> None:

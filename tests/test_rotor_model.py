@@ -86,14 +86,17 @@ def test_rotor_drag_opposes_the_horizontal_air_speed(yaw: float) -> None:
     v = np.array([2.0, -1.0, 0.0])
     _, wrench = _forces(w, quat, v, np.zeros(3))
     np.testing.assert_allclose(wrench[:3], -w.sum() * AF.rotor_drag * v, rtol=1e-12, atol=1e-15)
-    # Torque, body frame first: each hub r_i = (hx, hy, hz) with drag d_i = -|w_i| c_d v_b (xy only).
+    # Torque about the centre of mass (where MuJoCo applies the wrench), body frame first: each hub
+    # r_i = (hx, hy, hz) - com with drag d_i = -|w_i| c_d v_b (xy only).
     c, sn = math.cos(yaw), math.sin(yaw)
     vb = np.array([c * v[0] + sn * v[1], -sn * v[0] + c * v[1], 0.0])
     hub = RP[L.R_HUB:L.R_HUB + 12].reshape(4, 3)
+    com = RP[L.R_COM:L.R_COM + 3]
+    assert com[2] > 0  # the rotors sit above the frame: the one-body drone's centre of mass is shifted up
     tb = np.zeros(3)
     for i in range(4):
         d = -w[i] * AF.rotor_drag * vb
-        tb += np.cross(hub[i], d) - w[i] * AF.rolling_moment * vb
+        tb += np.cross(hub[i] - com, d) - w[i] * AF.rolling_moment * vb
     rot = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]])
     np.testing.assert_allclose(wrench[3:], rot @ tb, rtol=1e-12, atol=1e-15)
     _, up = _forces(w, quat, np.array([0.0, 0.0, 3.0]), np.zeros(3))
@@ -129,19 +132,21 @@ def test_physics_step_advances_controls_applies_and_latches_contact() -> None:
 
 
 def _reference_wrench(w: np.ndarray, quat: np.ndarray, vel: np.ndarray, omega: np.ndarray) -> np.ndarray:
-    """The docstring's model written independently: scipy's rotation, numpy cross products."""
+    """The docstring's model written independently: scipy's rotation, numpy cross products; torque about
+    the centre of mass ``com`` (body frame), hub velocities from the body origin's ``vel``."""
     from scipy.spatial.transform import Rotation
 
     rot = Rotation.from_quat([quat[1], quat[2], quat[3], quat[0]]).as_matrix()  # body -> world
     vb = rot.T @ vel
     hub = RP[L.R_HUB:L.R_HUB + 12].reshape(4, 3)
+    com = RP[L.R_COM:L.R_COM + 3]
     force, torque = np.zeros(3), np.zeros(3)
     for i in range(4):
         vp = vb + np.cross(omega, hub[i])
         vp[2] = 0.0  # in the rotor plane
         d = -abs(w[i]) * AF.rotor_drag * vp
         force += d
-        torque += np.cross(hub[i], d) - abs(w[i]) * AF.rolling_moment * vp
+        torque += np.cross(hub[i] - com, d) - abs(w[i]) * AF.rolling_moment * vp
     return np.concatenate([rot @ force, rot @ torque])
 
 

@@ -16,8 +16,8 @@ from __future__ import annotations
 
 MAGIC = 7251.0
 """First entry of both param vectors: marks a model built by drone_nav (the dispatcher skips others)."""
-VERSION = 1.0
-"""Second entry: layout version."""
+VERSION = 2.0
+"""Second entry: layout version (2: rotor params end with the wrench's point of application)."""
 
 
 def _enumerate(*names: str) -> dict[str, int]:
@@ -31,12 +31,14 @@ ROTOR_FIELDS = _enumerate(
     "kf", "km", "omega_max", "tau_up", "tau_down", "rotor_drag", "rolling_moment",
     "r1x", "r1y", "r1z", "r2x", "r2y", "r2z", "r3x", "r3y", "r3z", "r4x", "r4y", "r4z",  # hubs, body frame
     "spin1", "spin2", "spin3", "spin4",  # +1: yaw reaction torque +z (rotor spins clockwise from above)
+    "com_x", "com_y", "com_z",  # where MuJoCo applies the drag wrench (the body's centre of mass), body frame, m
 )
 R_MAGIC, R_VERSION = 0, 1
 R_QPOS, R_QVEL, R_CTRL, R_BODY = 2, 3, 4, 5
 R_KF, R_KM, R_WMAX, R_TAU_UP, R_TAU_DOWN, R_DRAG, R_ROLL = 6, 7, 8, 9, 10, 11, 12
 R_HUB = 13  # 4 x 3
 R_SPIN = 25  # 4
+R_COM = 29  # 3
 ROTOR_SIZE = len(ROTOR_FIELDS)
 
 # ---- controller params (numeric "drone_nav_control") -----------------------------------------------
@@ -96,7 +98,8 @@ STATE_SIZE = len(STATE_FIELDS)
 def _check() -> None:
     """The hand-written indices must match the field lists (import-time guard)."""
     pairs = [
-        (ROTOR_FIELDS, {"qpos_adr": R_QPOS, "kf": R_KF, "rolling_moment": R_ROLL, "r1x": R_HUB, "spin1": R_SPIN}),
+        (ROTOR_FIELDS, {"qpos_adr": R_QPOS, "kf": R_KF, "rolling_moment": R_ROLL, "r1x": R_HUB, "spin1": R_SPIN,
+                        "com_x": R_COM}),
         (CTRL_FIELDS, {"p_rate": C_P_RATE, "mass": C_MASS, "omega_max": C_WMAX, "kp_vel_xy": C_KP_VXY,
                        "max_tilt": C_MAX_TILT, "kp_z": C_KP_Z, "max_acc_z": C_MAX_AZ, "kp_att_rp": C_KP_ATT_RP,
                        "max_rate_yaw": C_MAX_RATE_Y, "kp_p": C_KP_RATE, "ki_p": C_KI_RATE, "kd_p": C_KD_RATE,

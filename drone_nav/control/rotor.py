@@ -37,8 +37,9 @@ def forces(rp, s, quat, vel, omega, thrust, wrench) -> None:
 
     ``quat`` (4,) body-to-world, ``vel`` (3,) m/s world, ``omega`` (3,) rad/s body. Writes
     ``thrust`` (4,) N and ``wrench`` (6,) = world-frame force (N) and torque (N m) about the centre of
-    mass: per rotor, drag F = -|w| c_d v_perp at the hub and rolling moment M = -|w| c_rm v_perp,
-    v_perp the hub's air velocity in the rotor plane (body z is the rotor axis).
+    mass ``rp[R_COM:R_COM + 3]`` (body frame, m, where MuJoCo applies ``xfrc_applied``): per rotor, drag
+    F = -|w| c_d v_perp at the hub and rolling moment M = -|w| c_rm v_perp, v_perp the hub's air velocity
+    in the rotor plane (body z is the rotor axis).
     """
     qw, qx, qy, qz = quat[0], quat[1], quat[2], quat[3]
     # Rotation matrix body -> world.
@@ -81,6 +82,14 @@ def forces(rp, s, quat, vel, omega, thrust, wrench) -> None:
         tx += -hz * dfy - aw * crm * vpx
         ty += hz * dfx - aw * crm * vpy
         tz += hx * dfy - hy * dfx
+    # MuJoCo applies the wrench at the body's centre of mass c (rp[R_COM:], body frame): the torque above
+    # is about the body origin, so subtract c x F (F = (fx, fy, 0)).
+    cx = rp[L.R_COM]
+    cy = rp[L.R_COM + 1]
+    cz = rp[L.R_COM + 2]
+    tx += cz * fy
+    ty -= cz * fx
+    tz -= cx * fy - cy * fx
     wrench[0] = r00 * fx + r01 * fy
     wrench[1] = r10 * fx + r11 * fy
     wrench[2] = r20 * fx + r21 * fy
