@@ -25,7 +25,7 @@ class SetpointError(ValueError):
 
 
 def _check_finite(what: str, value: np.ndarray) -> None:
-    if not np.all(np.isfinite(value)):
+    if not np.isfinite(value).all():
         raise SetpointError(f"{what} must be finite, got {value!r}")
 
 
@@ -175,12 +175,13 @@ class BatchSimulation:
         self.qvel = self.batch.bind("qvel")
         self.userdata = self.batch.bind("userdata")
         self.time = self.batch.bind("time")
+        self._nstep = round(self.cfg.sim.physics_hz / self.cfg.controller.velocity_hz)
         self.reset()
 
     @property
     def physics_steps_per_control(self) -> int:
         """Physics steps per velocity-loop (policy) period."""
-        return round(self.cfg.sim.physics_hz / self.cfg.controller.velocity_hz)
+        return self._nstep
 
     @property
     def pos(self) -> np.ndarray:
@@ -245,7 +246,7 @@ class BatchSimulation:
 
     def step_control(self, n: int = 1) -> None:
         """Advance every simulation ``n`` control periods."""
-        self.batch.step(nstep=n * self.physics_steps_per_control)
+        self.batch.step(nstep=n * self._nstep)
 
     def expand(self, field: str) -> np.ndarray:
         """Per-simulation values of a model field, (N, ...) live (call :meth:`set_const` after geometry edits)."""

@@ -1,10 +1,17 @@
 """The paper's task as pure functions over batches: observation, reward terms (Eq. 15-16), termination.
 
-Everything is vectorised over N environments (numpy) and knows nothing of MuJoCo.
+Everything is vectorised over N environments and knows nothing of MuJoCo. Termination and the reward
+terms are numba-compiled loops (one pass over the N environments instead of ~40 numpy calls: at N = 1
+the numpy calls cost more than the physics, see docs/performance.md); the functions below validate and
+convert their inputs and call them.
 """
 
 from __future__ import annotations
 
+import functools
+import math
+
+import numba
 import numpy as np
 
 from drone_nav.config.env import EnvConfig
@@ -15,6 +22,7 @@ REWARD_TERMS = ("progress", "energy", "over_speed", "symbol", "soft", "proximity
 OUTCOMES = ("running", "arrived", "collision", "out_of_bounds", "timeout")
 """Episode outcome codes (index = code)."""
 RUNNING, ARRIVED, COLLISION, OUT_OF_BOUNDS, TIMEOUT = range(5)
+_N_TERMS = len(REWARD_TERMS)
 
 
 def observation(cfg: EnvConfig, pos: np.ndarray, vel: np.ndarray, goal: np.ndarray,
@@ -46,9 +54,45 @@ def normalise_ranges(dist: np.ndarray, ray_range: float) -> np.ndarray:
 
 def zone_count(pos_xy: np.ndarray, zones: tuple[tuple[float, float, float], ...]) -> np.ndarray:
     """Number of zones (x, y, r) containing each point, (N,) float."""
-    out = np.zeros(len(pos_xy))
-    for x, y, r in zones:
-        out += np.hypot(pos_xy[:, 0] - x, pos_xy[:, 1] - y) <= r
+    p = np.asarray(pos_xy, dtype=np.float64)
+    out = np.zeros(len(p))
+    _add_zone_counts(p, _zones(tuple(zones)), 1.0, out)
+    return out
+
+
+@functools.lru_cache(maxsize=64)
+def _zones(zones: tuple[tuple[float, float, float], ...]) -> np.ndarray:
+    """Zones as a (K, 3) float array (cached: configs are frozen)."""
+    return np.array(zones, dtype=np.float64).reshape(-1, 3)
+
+
+@numba.njit(cache=True)
+def _add_zone_counts(pos_xy, zones, sign, out):  # pragma: no cover (compiled)
+    for i in range(pos_xy.shape[0]):
+        for k in range(zones.shape[0]):
+            if math.hypot(pos_xy[i, 0] - zones[k, 0], pos_xy[i, 1] - zones[k, 1]) <= zones[k, 2]:
+                out[i] += sign
+
+
+@numba.njit(cache=True)
+def _outcome(pos, goal, goal_radius, bounds, contact, steps, vel, max_steps, check_speed, arrive_speed,
+             min_alt, max_alt):  # pragma: no cover (compiled)
+    out = np.empty(pos.shape[0], dtype=np.int64)
+    for i in range(pos.shape[0]):
+        c = TIMEOUT if steps[i] >= max_steps else RUNNING
+        dx = goal[i, 0] - pos[i, 0]
+        dy = goal[i, 1] - pos[i, 1]
+        arrived = math.sqrt(dx * dx + dy * dy) <= goal_radius[i]
+        if check_speed:  # arrival means stopping at the goal, not flying through it
+            arrived = arrived and math.sqrt(vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1]) <= arrive_speed
+        if arrived:
+            c = ARRIVED
+        x, y, z = pos[i, 0], pos[i, 1], pos[i, 2]
+        if x < bounds[i, 0] or x > bounds[i, 2] or y < bounds[i, 1] or y > bounds[i, 3] or z > max_alt:
+            c = OUT_OF_BOUNDS
+        if contact[i] or z < min_alt:
+            c = COLLISION
+        out[i] = c
     return out
 
 
@@ -58,20 +102,38 @@ def outcome(cfg: EnvConfig, pos: np.ndarray, goal: np.ndarray, goal_radius: np.n
 
     ``pos``/``goal`` (N, 3) m, ``goal_radius`` (N,) m, ``bounds`` (N, 4) m, ``contact`` (N,) bool latched
     contact, ``steps`` (N,) control steps taken in the episode, ``vel`` (N, 3) m/s (needed with
-    ``cfg.arrive_speed``).
+    ``cfg.arrive_speed``). Arrival: horizontal distance to the goal <= goal_radius (and, with
+    ``arrive_speed``, horizontal speed <= it); out of bounds: x or y outside [bounds] (edges inside) or
+    z > max_altitude; collision: contact or z < min_altitude; timeout: steps >= max_episode_steps.
     """
-    out = np.full(len(pos), RUNNING, dtype=np.int64)
-    out[steps >= cfg.max_episode_steps] = TIMEOUT
-    arrived = np.linalg.norm(goal[:, :2] - pos[:, :2], axis=1) <= goal_radius
-    if cfg.arrive_speed is not None:  # arrival means stopping at the goal, not flying through it
-        if vel is None:
-            raise ValueError("EnvConfig.arrive_speed is set: outcome() needs the velocities")
-        arrived &= np.linalg.norm(vel[:, :2], axis=1) <= cfg.arrive_speed
-    out[arrived] = ARRIVED
-    oob = ((pos[:, 0] < bounds[:, 0]) | (pos[:, 0] > bounds[:, 2]) | (pos[:, 1] < bounds[:, 1])
-           | (pos[:, 1] > bounds[:, 3]) | (pos[:, 2] > cfg.max_altitude))
-    out[oob] = OUT_OF_BOUNDS
-    out[contact | (pos[:, 2] < cfg.min_altitude)] = COLLISION
+    p = _params(cfg)
+    if p.check_speed and vel is None:
+        raise ValueError("EnvConfig.arrive_speed is set: outcome() needs the velocities")
+    pos = np.asarray(pos, dtype=np.float64)
+    return _outcome(pos, np.asarray(goal, dtype=np.float64), np.asarray(goal_radius, dtype=np.float64),
+                    np.asarray(bounds, dtype=np.float64), np.asarray(contact, dtype=np.bool_),
+                    np.asarray(steps, dtype=np.int64), pos if vel is None else np.asarray(vel, dtype=np.float64),
+                    p.max_steps, p.check_speed, p.arrive_speed, p.min_alt, p.max_alt)
+
+
+@numba.njit(cache=True)
+def _raw_terms(dist_prev, dist, u, u_prev, pos_xy, code, clearance, has_clearance, speed_limit, safe_distance,
+               interest, keep_out):  # pragma: no cover (compiled)
+    n = dist.shape[0]
+    out = np.zeros((_N_TERMS, n))
+    for i in range(n):
+        out[0, i] = dist_prev[i] - dist[i]
+        out[1, i] = abs(u[i] * u[i] - u_prev[i] * u_prev[i])
+        over = u[i] - speed_limit
+        out[2, i] = over if (over > 0.0 or over != over) else 0.0  # max(0, .), NaN kept as numpy does
+        c = code[i]
+        out[3, i] = 1.0 if c == ARRIVED else (-1.0 if c in (COLLISION, OUT_OF_BOUNDS) else 0.0)
+        if has_clearance:
+            p = 1.0 - clearance[i] / safe_distance
+            out[5, i] = 0.0 if p < 0.0 else (1.0 if p > 1.0 else p)
+    soft = out[4]
+    _add_zone_counts(pos_xy, interest, 1.0, soft)
+    _add_zone_counts(pos_xy, keep_out, -1.0, soft)
     return out
 
 
@@ -85,27 +147,114 @@ def reward_terms(cfg: EnvConfig, dist_prev: np.ndarray, dist: np.ndarray, u: np.
     proximity = max(0, 1 - clearance / safe_distance), ``clearance`` (N,) m from the footprint's edge to the
     nearest obstacle (0 where not given).
     """
-    symbol = np.where(code == ARRIVED, 1.0, np.where((code == COLLISION) | (code == OUT_OF_BOUNDS), -1.0, 0.0))
-    return {
-        "progress": dist_prev - dist,
-        "energy": np.abs(u * u - u_prev * u_prev),
-        "over_speed": np.maximum(0.0, u - cfg.speed_limit),
-        "symbol": symbol,
-        "soft": zone_count(pos_xy, cfg.points_of_interest) - zone_count(pos_xy, cfg.keep_out),
-        "proximity": (np.zeros(len(dist)) if clearance is None
-                      else np.clip(1.0 - clearance / cfg.reward.safe_distance, 0.0, 1.0)),
-    }
+    p = _params(cfg)
+    dist = np.asarray(dist, dtype=np.float64)
+    has = clearance is not None
+    rows = _raw_terms(np.asarray(dist_prev, dtype=np.float64), dist, np.asarray(u, dtype=np.float64),
+                      np.asarray(u_prev, dtype=np.float64), np.asarray(pos_xy, dtype=np.float64),
+                      np.asarray(code, dtype=np.int64), np.asarray(clearance, dtype=np.float64) if has else dist,
+                      has, p.speed_limit, p.safe_distance, p.interest, p.keep_out)
+    return dict(zip(REWARD_TERMS, rows, strict=True))
+
+
+@numba.njit(cache=True)
+def _weighted(progress, energy, over_speed, symbol, soft, proximity, w):  # pragma: no cover (compiled)
+    n = progress.shape[0]
+    out = np.empty((_N_TERMS + 1, n))  # the terms, then their sum
+    for i in range(n):
+        out[0, i] = w[0] * progress[i]
+        out[1, i] = -w[1] * energy[i]
+        out[2, i] = -w[2] * over_speed[i]
+        out[3, i] = w[3] * symbol[i] if symbol[i] > 0 else w[4] * symbol[i]
+        out[4, i] = w[5] * soft[i]
+        out[5, i] = -w[6] * proximity[i]
+        out[6, i] = out[0, i] + out[1, i] + out[2, i] + out[3, i] + out[4, i] + out[5, i]
+    return out
+
+
+class _Params:
+    """The numbers of an EnvConfig the compiled loops read, as scalars and arrays."""
+
+    def __init__(self, cfg: EnvConfig) -> None:
+        w = cfg.reward
+        self.cfg = cfg
+        self.max_steps = cfg.max_episode_steps
+        self.check_speed = cfg.arrive_speed is not None
+        self.arrive_speed = cfg.arrive_speed if self.check_speed else 0.0
+        self.min_alt, self.max_alt = cfg.min_altitude, cfg.max_altitude
+        self.speed_limit, self.safe_distance = cfg.speed_limit, w.safe_distance
+        self.interest, self.keep_out = _zones(cfg.points_of_interest), _zones(cfg.keep_out)
+        self.weights = np.array([w.progress, w.energy, w.over_speed, w.arrive, w.collide, w.soft, w.proximity])
+        # For _step, one array (each scalar argument of a compiled call costs about as much as a numpy call).
+        self.packed = np.concatenate([[self.max_steps, self.check_speed, self.arrive_speed, self.min_alt,
+                                       self.max_alt, self.speed_limit, self.safe_distance], self.weights])
+
+
+_PARAMS: dict[int, _Params] = {}
+
+
+def _params(cfg: EnvConfig) -> _Params:
+    """:class:`_Params` of ``cfg``, cached by identity (hashing a config costs more than a step's task)."""
+    hit = _PARAMS.get(id(cfg))
+    if hit is None or hit.cfg is not cfg:
+        if len(_PARAMS) >= 64:
+            _PARAMS.pop(next(iter(_PARAMS)))
+        hit = _PARAMS[id(cfg)] = _Params(cfg)
+    return hit
 
 
 def weighted(cfg: EnvConfig, terms: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """Each term times its weight, with penalties negative (the summands of the reward)."""
-    w = cfg.reward
-    sym = terms["symbol"]
-    return {
-        "progress": w.progress * terms["progress"],
-        "energy": -w.energy * terms["energy"],
-        "over_speed": -w.over_speed * terms["over_speed"],
-        "symbol": np.where(sym > 0, w.arrive * sym, w.collide * sym),
-        "soft": w.soft * terms["soft"],
-        "proximity": -w.proximity * terms["proximity"],
-    }
+    """Each term times its weight, with penalties negative (the summands of the reward):
+    progress * w.progress, -energy * w.energy, -over_speed * w.over_speed, symbol * (w.arrive if > 0 else
+    w.collide), soft * w.soft, -proximity * w.proximity."""
+    return weighted_sum(cfg, terms)[0]
+
+
+def weighted_sum(cfg: EnvConfig, terms: dict[str, np.ndarray]) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """:func:`weighted` and the reward, their sum (N,) (summed in :data:`REWARD_TERMS` order)."""
+    rows = _weighted(*(np.asarray(terms[k], dtype=np.float64) for k in REWARD_TERMS), _params(cfg).weights)
+    return dict(zip(REWARD_TERMS, rows[:-1], strict=True)), rows[-1]
+
+
+_NONE = np.zeros(0)
+"""Stands for an absent optional array in a compiled call."""
+
+
+@numba.njit(cache=True)
+def _step(cmd, pos, vel, goal, goal_radius, bounds, contact, steps, dist_prev, dist, u_prev, clearance, packed,
+          interest, keep_out):  # pragma: no cover (compiled)
+    n = pos.shape[0]
+    u = np.empty(n)
+    for i in range(n):
+        u[i] = math.sqrt(cmd[i, 0] * cmd[i, 0] + cmd[i, 1] * cmd[i, 1])
+    if dist.shape[0] == 0:  # not given: straight-line distance to the goal
+        dist = np.empty(n)
+        for i in range(n):
+            dx = goal[i, 0] - pos[i, 0]
+            dy = goal[i, 1] - pos[i, 1]
+            dist[i] = math.sqrt(dx * dx + dy * dy)
+    code = _outcome(pos, goal, goal_radius, bounds, contact, steps, vel, packed[0], packed[1] != 0.0, packed[2],
+                    packed[3], packed[4])
+    raw = _raw_terms(dist_prev, dist, u, u_prev, pos, code, clearance, clearance.shape[0] != 0, packed[5], packed[6],
+                     interest, keep_out)
+    return code, dist, u, _weighted(raw[0], raw[1], raw[2], raw[3], raw[4], raw[5], packed[7:])
+
+
+def step_terms(cfg: EnvConfig, cmd: np.ndarray, pos: np.ndarray, vel: np.ndarray, goal: np.ndarray,
+               goal_radius: np.ndarray, bounds: np.ndarray, contact: np.ndarray, steps: np.ndarray,
+               dist_prev: np.ndarray, u_prev: np.ndarray, dist: np.ndarray | None = None,
+               clearance: np.ndarray | None = None
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray], np.ndarray]:
+    """One control step's task in one compiled call: :func:`outcome`, the commanded speed |U_t| = |cmd|, the
+    distance to the goal (straight unless ``dist`` (N,) m is given), :func:`reward_terms` and
+    :func:`weighted_sum`.
+
+    ``cmd`` (N, 2) m/s the commanded horizontal velocity; the other arguments as there (float64, int64 and
+    bool arrays, ``pos``/``vel`` (N, 3)). Returns the outcome codes (N,), Dis_t (N,) m, |U_t| (N,) m/s, the
+    weighted terms {name: (N,)} and the reward (N,).
+    """
+    p = _params(cfg)
+    code, d, u, rows = _step(cmd, pos, vel, goal, goal_radius, bounds, contact, steps, dist_prev,
+                             _NONE if dist is None else dist, u_prev, _NONE if clearance is None else clearance,
+                             p.packed, p.interest, p.keep_out)
+    return code, d, u, dict(zip(REWARD_TERMS, rows[:-1], strict=True)), rows[-1]

@@ -154,3 +154,42 @@ def test_outcome_is_per_environment_with_asymmetric_bounds() -> None:
     got = task.outcome(EnvConfig(), inside, np.tile([5.0, 3.0, 1.0], (4, 1)), np.full(4, 0.3), bounds[:4],
                        np.zeros(4, bool), np.zeros(4, np.int64))
     assert got.tolist() == [task.RUNNING] * 4
+
+
+@pytest.mark.parametrize("cfg", [
+    EnvConfig(),
+    EnvConfig(arrive_speed=0.8, speed_limit=1.5, keep_out=((1.0, 1.0, 2.0),), points_of_interest=((3.0, 2.0, 1.5),)),
+    EnvConfig(reward=RewardConfig(progress=2.0, energy=0.3, over_speed=0.5, collide=7.0, arrive=11.0, soft=0.4,
+                                  proximity=0.9), max_episode_steps=5, min_altitude=0.5, max_altitude=2.0),
+])
+@pytest.mark.parametrize("given", ["none", "dist", "clearance"])
+def test_fused_step_terms_equal_the_separate_functions(cfg: EnvConfig, given: str) -> None:
+    """The environments' one compiled call (task.step_terms) gives what outcome, |cmd|, the straight distance,
+    reward_terms and weighted_sum give one by one, for every outcome and optional input."""
+    rng = np.random.default_rng(len(given))
+    n = 400
+    pos = np.column_stack([rng.uniform(-3, 8, (n, 2)), rng.uniform(0.0, 2.5, n)])
+    vel = rng.normal(0, 1, (n, 3))
+    goal = np.tile([4.0, 3.0, 1.0], (n, 1)) + rng.normal(0, 0.5, (n, 3))
+    radius = rng.uniform(0.5, 2.0, n)
+    bounds = np.tile([-2.0, -2.0, 7.0, 7.0], (n, 1))
+    contact = rng.random(n) < 0.1
+    steps = rng.integers(cfg.max_episode_steps - 3, cfg.max_episode_steps + 2, n)
+    cmd = rng.uniform(-3, 3, (n, 2))
+    dist_prev, u_prev = rng.uniform(0, 8, n), rng.uniform(0, 4, n)
+    dist = rng.uniform(0, 8, n) if given == "dist" else None
+    clear = rng.uniform(-0.2, 1.5, n) if given == "clearance" else None
+    code, d, u, terms, reward = task.step_terms(cfg, cmd, pos, vel, goal, radius, bounds, contact, steps, dist_prev,
+                                                u_prev, dist=dist, clearance=clear)
+    want_code = task.outcome(cfg, pos, goal, radius, bounds, contact, steps, vel)
+    np.testing.assert_array_equal(code, want_code)
+    assert set(np.unique(code)) == set(range(len(task.OUTCOMES)))  # every outcome occurs
+    want_d = np.linalg.norm(goal[:, :2] - pos[:, :2], axis=1) if dist is None else dist
+    np.testing.assert_array_equal(d, want_d)
+    np.testing.assert_array_equal(u, np.linalg.norm(cmd, axis=1))
+    raw = task.reward_terms(cfg, dist_prev, want_d, np.linalg.norm(cmd, axis=1), u_prev, pos[:, :2], want_code, clear)
+    want_terms, want_reward = task.weighted_sum(cfg, raw)
+    for k in task.REWARD_TERMS:
+        np.testing.assert_array_equal(terms[k], want_terms[k], err_msg=k)
+    np.testing.assert_allclose(reward, sum(want_terms.values()), rtol=1e-15, atol=1e-15)
+    np.testing.assert_array_equal(reward, want_reward)

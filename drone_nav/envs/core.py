@@ -309,11 +309,12 @@ class NavCore:
     def goal_distance(self, pos: np.ndarray, ids: np.ndarray | None = None) -> np.ndarray:
         """(M,) m from positions ``pos`` (M, >=2) of environments ``ids`` (M,; default all) to their goals:
         straight, or through free space (``EnvConfig.progress_distance``): the Dis_t of the progress term."""
-        ids = np.arange(self.nsim) if ids is None else ids
         if self.env_cfg.progress_distance == "geodesic":
             assert self._geo is not None
-            return self._geo.lookup(ids, pos[:, :2])
-        return np.linalg.norm(self.goal[ids, :2] - pos[:, :2], axis=1)
+            return self._geo.lookup(np.arange(self.nsim) if ids is None else ids, pos[:, :2])
+        goal = self.goal if ids is None else self.goal[ids]
+        dx, dy = goal[:, 0] - pos[:, 0], goal[:, 1] - pos[:, 1]
+        return np.sqrt(dx * dx + dy * dy)  # = np.linalg.norm(goal[:, :2] - pos[:, :2], axis=1), fewer calls
 
     def seed(self, seed: int) -> None:
         """Re-seed every environment's generator: env i uses ``SeedSequence(seed).spawn(N)[i]``; the sensor
@@ -516,10 +517,12 @@ class NavCore:
         a = np.asarray(action, dtype=np.float64)
         if a.shape != (self.nsim, 2):
             raise ActionError(f"actions must have shape ({self.nsim}, 2), got {a.shape}")
-        if not np.all(np.isfinite(a)):
+        if not np.isfinite(a).all():
             bad = np.argwhere(~np.all(np.isfinite(a), axis=1)).ravel().tolist()
             raise ActionError(f"actions must be finite; environments {bad} got {a[bad].tolist()}")
-        cmd = np.clip(a, -1.0, 1.0) * self.env_cfg.max_command_speed
+        # = np.clip(a, -1, 1) for finite a, without np.clip's Python-level dispatch (N = 1 is call-bound).
+        cmd = np.minimum(np.maximum(a, -1.0), 1.0)
+        cmd *= self.env_cfg.max_command_speed
         self.sim.set_setpoints(cmd if self.perturb is None else self.perturb.command(cmd))
         if self._mocap is not None:  # the movers jump once per control period (kinematic, 50 Hz)
             self._move_movers(1.0 / self.drone_cfg.controller.velocity_hz)
@@ -528,16 +531,15 @@ class NavCore:
             self.perturb.advance()
         self.steps += 1
         pos = self.sim.pos
-        code = task.outcome(self.env_cfg, pos, self.goal, self.goal_radius, self.bounds, self.sim.contact, self.steps,
-                            self.sim.vel)
-        ended = code != task.RUNNING
-        self._ended[ended] = code[ended]
-        dist = self.goal_distance(pos)
-        u = np.linalg.norm(cmd, axis=1)
+        geodesic = self.goal_distance(pos) if self.env_cfg.progress_distance == "geodesic" else None
         clear = self.clearance() if self.env_cfg.reward.proximity > 0 else None
-        raw = task.reward_terms(self.env_cfg, self.dist_prev, dist, u, self.u_prev, pos[:, :2], code, clear)
-        terms = task.weighted(self.env_cfg, raw)
-        reward = sum(terms.values())
+        # task.outcome, |cmd|, goal_distance (straight), task.reward_terms, task.weighted_sum: one compiled call.
+        code, dist, u, terms, reward = task.step_terms(
+            self.env_cfg, cmd, pos, self.sim.vel, self.goal, self.goal_radius, self.bounds, self.sim.contact,
+            self.steps, self.dist_prev, self.u_prev, dist=geodesic, clearance=clear)
+        if code.any():
+            ended = code != task.RUNNING
+            self._ended[ended] = code[ended]
         self.dist_prev = dist
         self.u_prev = u
         self.episode_return += reward
