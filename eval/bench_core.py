@@ -9,6 +9,12 @@ Prints, for the same hover at (0, 0, 1) m:
   * control steps/s (one control step = 20 physics steps) for one Simulation and for a 64-simulation
     BatchSimulation on all cores (nthread=0) and on 1 thread (target >= 25,000 control steps/s on 2 cores).
 Each figure is the best of 3 timed repeats after a warm-up.
+
+    python eval/bench_core.py --models [--seconds 2.0]
+
+compares one physics step of the full model (as the env runs it) with a bare one-body quad (same mass,
+inertia, collision geoms and four site actuators over the same 34 cylinders, no callback) and with the
+candidate variants (rotor bodies, sensors on), interleaved, best of 3 (docs/performance.md).
 """
 
 from __future__ import annotations
@@ -25,7 +31,7 @@ import mujoco
 import numpy as np
 
 from drone_nav import names
-from drone_nav.airframe import airframe_spec, write_params
+from drone_nav.airframe import airframe_spec, hub_positions, rigid_body, rotor_inertia, write_params
 from drone_nav.config import DroneConfig
 from drone_nav.control import native, reference
 from drone_nav.sim import BatchSimulation, Simulation
@@ -39,22 +45,8 @@ START_CLEARANCE = 1.0
 
 def arena_model(cfg: DroneConfig, seed: int = 0) -> mujoco.MjModel:
     """The drone plus 34 cylinders (r 0.25 m, h 3 m) scattered over 14 m x 14 m, params written."""
-    rng = np.random.default_rng(seed)
     spec = airframe_spec(cfg)
-    centres: list[np.ndarray] = []
-    while len(centres) < N_CYLINDERS:
-        c = rng.uniform(AREA[:2], AREA[2:])
-        if np.linalg.norm(c) < START_CLEARANCE + RADIUS:
-            continue
-        if any(np.linalg.norm(c - o) < 2 * RADIUS + 0.6 for o in centres):
-            continue
-        centres.append(c)
-    for i, (x, y) in enumerate(centres):
-        spec.worldbody.add_geom(
-            name=f"{names.OBSTACLE_PREFIX}{i}", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
-            size=[RADIUS, 0.5 * HEIGHT, 0.0], pos=[x, y, 0.5 * HEIGHT],
-            group=names.OBSTACLE_GROUP, contype=1, conaffinity=1, rgba=[0.6, 0.6, 0.65, 1.0],
-        )
+    _add_cylinders(spec, seed)
     model = spec.compile()
     write_params(model, cfg)
     return model
@@ -83,12 +75,141 @@ def best_rate(fn: Callable[[], int], repeats: int = 3, label: str = "") -> float
     return best
 
 
+def _arena_centres(seed: int = 0) -> list[np.ndarray]:
+    rng = np.random.default_rng(seed)
+    centres: list[np.ndarray] = []
+    while len(centres) < N_CYLINDERS:
+        c = rng.uniform(AREA[:2], AREA[2:])
+        if np.linalg.norm(c) < START_CLEARANCE + RADIUS:
+            continue
+        if any(np.linalg.norm(c - o) < 2 * RADIUS + 0.6 for o in centres):
+            continue
+        centres.append(c)
+    return centres
+
+
+def bare_quad_model(cfg: DroneConfig, seed: int = 0) -> mujoco.MjModel:
+    """The reference for what one physics step of this scene needs: one free body with the drone's mass and
+    inertia (frame + rotors), its collision geoms (frame box, four rotor disks) and four site actuators,
+    over the floor and the same 34 cylinders; no sensors, no visual geoms, no callback, no custom data."""
+    af = cfg.airframe
+    mass, com, inertia = rigid_body(cfg)
+    spec = mujoco.MjSpec()
+    spec.option.timestep = cfg.sim.timestep
+    spec.option.gravity = [0.0, 0.0, -cfg.sim.gravity]
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_EULER
+    wb = spec.worldbody
+    wb.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[20.0, 20.0, 0.05])
+    for x, y in _arena_centres(seed):
+        wb.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[RADIUS, 0.5 * HEIGHT, 0.0], pos=[x, y, 0.5 * HEIGHT])
+    body = wb.add_body(pos=[0.0, 0.0, 1.0], mass=mass, ipos=com.tolist(), inertia=np.diag(inertia).tolist(),
+                       explicitinertial=True)
+    body.add_freejoint()
+    body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.5 * v for v in af.body_size])
+    for i, hub in enumerate(hub_positions(cfg)):
+        body.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, pos=hub.tolist(), size=[af.rotor_radius, 0.005, 0.0])
+        site = body.add_site(name=f"bare_rotor{i}", pos=hub.tolist())
+        spec.add_actuator(target=site.name, trntype=mujoco.mjtTrn.mjTRN_SITE,
+                          gear=[0.0, 0.0, 1.0, 0.0, 0.0, 0.016 * (-1) ** i])
+    return spec.compile()
+
+
+def rotor_bodies_model(cfg: DroneConfig, seed: int = 0) -> mujoco.MjModel:
+    """The arena model as built before issue 16: the 1.5 kg frame body with four welded 5 g rotor bodies
+    carrying the thrust sites (same dynamics as the one-body drone, tests/test_airframe.py)."""
+    spec = airframe_spec(cfg)
+    body = spec.body(names.BODY)
+    body.mass, body.ipos, body.inertia = cfg.airframe.mass, [0.0, 0.0, 0.0], list(cfg.airframe.inertia)
+    for i, hub in enumerate(hub_positions(cfg)):
+        rotor = body.add_body(name=f"rotor{i + 1}", pos=hub.tolist(), ipos=[0.0, 0.0, 0.0],
+                              mass=cfg.airframe.rotor_mass, inertia=rotor_inertia(cfg).tolist(), explicitinertial=True)
+        spec.actuator(names.THRUST_ACTUATORS[i]).target = rotor.add_site(name=f"rotor{i + 1}_hub").name
+    _add_cylinders(spec, seed)
+    model = spec.compile()
+    write_params(model, cfg)
+    return model
+
+
+def _add_cylinders(spec: mujoco.MjSpec, seed: int) -> None:
+    for i, (x, y) in enumerate(_arena_centres(seed)):
+        spec.worldbody.add_geom(
+            name=f"{names.OBSTACLE_PREFIX}{i}", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+            size=[RADIUS, 0.5 * HEIGHT, 0.0], pos=[x, y, 0.5 * HEIGHT],
+            group=names.OBSTACLE_GROUP, contype=1, conaffinity=1, rgba=[0.6, 0.6, 0.65, 1.0],
+        )
+
+
+def model_costs(cfg: DroneConfig, nstep: int, repeats: int = 3) -> dict[str, float]:
+    """Physics steps/s of one hovering drone (one MjData, one thread) for the full model as the env runs it
+    (sensors off, native controller), the same without the controller, the pre-issue-16 rotor-body model, the
+    full model with its sensors on, and the bare one-body quad (ctrl held at m g / 4, no callback).
+    Interleaved: each repeat runs every variant once; best of ``repeats``."""
+    full = arena_model(cfg)
+    full.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR  # as NavCore builds it (EnvConfig.sensors)
+    sensors = arena_model(cfg)
+    rotors = rotor_bodies_model(cfg)
+    rotors.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
+    bare = bare_quad_model(cfg)
+    variants = {  # name: (model, native controller in mjcb_control)
+        "full model, native controller": (full, True),
+        "full model, no callback": (full, False),
+        "rotor bodies (before), native controller": (rotors, True),
+        "full model + sensors, native controller": (sensors, True),
+        "bare one-body quad, no callback": (bare, False),
+    }
+    hover = 0.25 * float(full.body_subtreemass[full.body(names.BODY).id]) * cfg.sim.gravity
+    datas = {k: mujoco.MjData(m) for k, (m, _) in variants.items()}
+    best = dict.fromkeys(variants, 0.0)
+
+    def run(name: str) -> float:
+        m, callback = variants[name]
+        d = datas[name]
+        mujoco.mj_resetData(m, d)
+        d.qpos[:3] = [0.0, 0.0, 1.0]
+        if m.nuserdata >= 5:  # drone_nav model: a hover setpoint at 1 m
+            d.userdata[2], d.userdata[4] = 1.0, 1.0
+        d.ctrl[:] = hover
+        if callback:
+            native.install()
+        else:
+            mujoco.set_mjcb_control(None)
+        mujoco.mj_step(m, d, 200)
+        t0 = time.perf_counter()
+        mujoco.mj_step(m, d, nstep)
+        rate = nstep / (time.perf_counter() - t0)
+        native.install()
+        return rate
+
+    for name in variants:
+        run(name)  # warm-up
+    for _ in range(repeats):
+        for name in variants:
+            best[name] = max(best[name], run(name))
+    return best
+
+
+def print_model_costs(best: dict[str, float]) -> None:
+    bare = best["bare one-body quad, no callback"]
+    print(f"{'physics steps/s, one drone, 1 thread (best of 3, interleaved)':<56} {'steps/s':>10} {'bare/this':>9}")
+    for name, rate in best.items():
+        print(f"  {name:<54} {rate:>10,.0f} {bare / rate:>9.2f}")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=2.0, help="simulated seconds per timed repeat")
     parser.add_argument("--nsim", type=int, default=64, help="simulations in the batch")
     parser.add_argument("--json", type=Path, default=None, help="also write the figures here")
+    parser.add_argument("--models", action="store_true",
+                        help="only the model-cost comparison (full model vs bare one-body quad and variants)")
     args = parser.parse_args()
+    if args.models:
+        cfg = DroneConfig()
+        best = model_costs(cfg, round(args.seconds / cfg.sim.timestep))
+        print_model_costs(best)
+        if args.json is not None:
+            args.json.write_text(json.dumps(best, indent=2) + "\n")
+        return 0
 
     cfg = DroneConfig()
     model = arena_model(cfg)

@@ -7,7 +7,9 @@ For N = 1, 64, 256 on all cores, in one run:
   torchrl   DroneNavBatchEnv.rollout (TensorDict overhead included), fixed world
 and the per-episode reset cost (world generation + geometry write + set_const).
 
-    python eval/bench_env.py [--steps 300] [--json OUT]
+    python eval/bench_env.py [--steps 300] [--sizes 1 64 256] [--repeats 3] [--json OUT]
+
+Each figure is the best of ``--repeats`` rounds that run physics, env, env+gen and torchrl in turn.
 """
 
 from __future__ import annotations
@@ -50,6 +52,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=300, help="control steps per measurement")
     ap.add_argument("--sizes", type=int, nargs="+", default=[1, 64, 256])
     ap.add_argument("--obs-mode", default="paper", choices=["paper", "ranger"])
+    ap.add_argument("--repeats", type=int, default=3, help="interleaved repeats of physics/env/gen/torchrl, best kept")
     ap.add_argument("--json", default=None, help="write the figures here")
     args = ap.parse_args()
     rng = np.random.default_rng(0)
@@ -57,17 +60,26 @@ def main() -> None:
     rows = []
     for n in args.sizes:
         steps = max(50, args.steps // max(1, n // 64)) if n > 64 else args.steps
-        fixed = NavCore(default_world(), n, env_cfg=cfg, seed=0)
-        phys = _run_physics(fixed, steps)
-        env = _run_core(fixed, steps, rng)
-        gen = _run_core(NavCore(GeneratedWorlds(WorldConfig()), n, env_cfg=cfg, seed=0), steps, rng)
         from drone_nav.envs.torchrl_env import DroneNavBatchEnv
 
+        fixed = NavCore(default_world(), n, env_cfg=cfg, seed=0)
+        generating = NavCore(GeneratedWorlds(WorldConfig()), n, env_cfg=cfg, seed=0)
         tenv = DroneNavBatchEnv(num_envs=n, env_cfg=cfg)
         tenv.rollout(5, break_when_any_done=False)
-        t0 = time.perf_counter()
-        tenv.rollout(steps, break_when_any_done=False)
-        trl = n * steps / (time.perf_counter() - t0)
+        _run_physics(fixed, 10)
+        _run_core(fixed, 10, rng)  # warm-up (numba compilation of the task loops)
+
+        def torchrl_rate(tenv: DroneNavBatchEnv = tenv, n: int = n, steps: int = steps) -> float:
+            t0 = time.perf_counter()
+            tenv.rollout(steps, break_when_any_done=False)
+            return n * steps / (time.perf_counter() - t0)
+
+        phys = env = gen = trl = 0.0
+        for _ in range(args.repeats):  # interleaved, best of each: the ratios come from the same minutes
+            phys = max(phys, _run_physics(fixed, steps))
+            env = max(env, _run_core(fixed, steps, rng))
+            gen = max(gen, _run_core(generating, steps, rng))
+            trl = max(trl, torchrl_rate())
         rows.append({"num_envs": n, "physics_steps_per_s": phys, "env_steps_per_s": env,
                      "env_generated_steps_per_s": gen, "torchrl_steps_per_s": trl,
                      "env_over_physics": env / phys, "generated_over_fixed": gen / env})
