@@ -68,6 +68,7 @@ def _zones(zones: tuple[tuple[float, float, float], ...]) -> np.ndarray:
 
 @numba.njit(cache=True)
 def _add_zone_counts(pos_xy, zones, sign, out):  # pragma: no cover (compiled)
+    """out[i] += sign for every zone (K, 3: x, y, r; m) containing point pos_xy[i] (N, >=2; m), inclusive."""
     for i in range(pos_xy.shape[0]):
         for k in range(zones.shape[0]):
             if math.hypot(pos_xy[i, 0] - zones[k, 0], pos_xy[i, 1] - zones[k, 1]) <= zones[k, 2]:
@@ -77,6 +78,7 @@ def _add_zone_counts(pos_xy, zones, sign, out):  # pragma: no cover (compiled)
 @numba.njit(cache=True)
 def _outcome(pos, goal, goal_radius, bounds, contact, steps, vel, max_steps, check_speed, arrive_speed,
              min_alt, max_alt):  # pragma: no cover (compiled)
+    """The loop of :func:`outcome`: codes (N,) int64 (``check_speed`` False: ``vel`` unused)."""
     out = np.empty(pos.shape[0], dtype=np.int64)
     for i in range(pos.shape[0]):
         c = TIMEOUT if steps[i] >= max_steps else RUNNING
@@ -119,6 +121,7 @@ def outcome(cfg: EnvConfig, pos: np.ndarray, goal: np.ndarray, goal_radius: np.n
 @numba.njit(cache=True)
 def _raw_terms(dist_prev, dist, u, u_prev, pos_xy, code, clearance, has_clearance, speed_limit, safe_distance,
                interest, keep_out):  # pragma: no cover (compiled)
+    """The loop of :func:`reward_terms`: (6, N), rows in :data:`REWARD_TERMS` order."""
     n = dist.shape[0]
     out = np.zeros((_N_TERMS, n))
     for i in range(n):
@@ -159,6 +162,7 @@ def reward_terms(cfg: EnvConfig, dist_prev: np.ndarray, dist: np.ndarray, u: np.
 
 @numba.njit(cache=True)
 def _weighted(progress, energy, over_speed, symbol, soft, proximity, w):  # pragma: no cover (compiled)
+    """The loop of :func:`weighted_sum`: (7, N), the weighted terms then their sum; ``w`` as _Params.weights."""
     n = progress.shape[0]
     out = np.empty((_N_TERMS + 1, n))  # the terms, then their sum
     for i in range(n):
@@ -223,6 +227,7 @@ _NONE = np.zeros(0)
 @numba.njit(cache=True)
 def _step(cmd, pos, vel, goal, goal_radius, bounds, contact, steps, dist_prev, dist, u_prev, clearance, packed,
           interest, keep_out):  # pragma: no cover (compiled)
+    """The loop of :func:`step_terms` (``dist``/``clearance`` of size 0: not given; ``packed`` as _Params)."""
     n = pos.shape[0]
     u = np.empty(n)
     for i in range(n):
