@@ -75,6 +75,9 @@ class TrainArgs:
     """Stop once the deterministic evaluation success rate reaches this fraction (e.g. 0.95)."""
     progress: bool = True
     """Show the tqdm progress bar."""
+    background_eval: Literal["auto", "on", "off"] = "auto"
+    """Fly each evaluation but the run's last in a worker process beside the next collection (the same
+    figures as in turn, less wall time on 2+ cores); 'auto': when an evaluation is >= 10,000 env steps."""
     backend: Literal["local", "ray"] = "local"
     """Where experience is collected: this process, or Ray workers through TorchRL's RayCollector."""
     ray_address: str | None = None
@@ -219,7 +222,7 @@ def train(args: TrainArgs) -> dict[str, Any]:
                          max_restarts=args.ray_max_restarts)
     opts = LoopOptions(progress=args.progress, stop_after=args.stop_after, target_success=args.target_success,
                        init_from=args.init_from if ckpt is None else None, ray=ray,
-                       backend=_backend_description(args))
+                       background_eval=args.background_eval, backend=_backend_description(args))
     return loop.train(config, world, RunDir(run_dir), ckpt, opts)
 
 

@@ -15,11 +15,11 @@ ray = pytest.importorskip("ray")
 from conftest import tiny_preset  # noqa: E402
 
 from drone_nav.config.ppo import PPOConfig  # noqa: E402
+from drone_nav.config.preset import env_config_from_dict  # noqa: E402
 from drone_nav.rl.checkpoint import load_checkpoint  # noqa: E402
 from drone_nav.rl.collection import RayCollection, RayOptions, WorkerLostError  # noqa: E402
 from drone_nav.rl.models import make_actor  # noqa: E402
 from drone_nav.rl.ppo import RunningStats  # noqa: E402
-from drone_nav.config.preset import env_config_from_dict  # noqa: E402
 from drone_nav.train import TrainArgs, resolve_config  # noqa: E402
 from drone_nav.train import main as train_main  # noqa: E402
 

@@ -69,6 +69,30 @@ def test_resume_is_exact(tiny: Path, tmp_path: Path) -> None:
         assert {k: v for k, v in x.items() if k not in TIMING} == {k: v for k, v in y.items() if k not in TIMING}
 
 
+def test_evaluation_in_a_worker_process_gives_the_same_run(tmp_path: Path) -> None:
+    """Evaluations flown in the worker process beside the next collection: the same metrics, best.pt and
+    latest.pt (weights, statistics, RNG state) as flying them in turn."""
+    preset = tmp_path / "p.toml"
+    preset.write_text(tiny_preset(epochs=1, total_frames=640, eval_episodes=3))
+    runs = {}
+    for mode in ("on", "off"):
+        runs[mode] = tmp_path / mode
+        main(["--preset-file", str(preset), "--run-dir", str(runs[mode]), "--no-progress", "--background-eval", mode])
+    ra, rb = _rows(runs["on"]), _rows(runs["off"])
+    assert len(ra) == 4 and all(r["eval_success"] != "" for r in ra)  # evaluated every iteration
+    assert [{k: v for k, v in x.items() if k not in TIMING} for x in ra] == \
+           [{k: v for k, v in y.items() if k not in TIMING} for y in rb]
+    for name in ("best.pt", "latest.pt"):
+        a, b = (load_checkpoint(runs[m] / "checkpoints" / name) for m in ("on", "off"))
+        assert a["iteration"] == b["iteration"] and torch.equal(a["rng"], b["rng"]), name
+        for part in ("actor", "critic", "obs_stats"):
+            assert a[part].keys() == b[part].keys()
+            assert all(torch.equal(v, b[part][k]) for k, v in a[part].items()), f"{name}: {part} differs"
+        for k, st in a["optimizer"]["state"].items():
+            assert all(torch.equal(v, b["optimizer"]["state"][k][n]) for n, v in st.items()), f"{name}: Adam state"
+        assert torch.equal(a["history"]["returns"], b["history"]["returns"])
+
+
 def test_init_from_starts_a_new_run_from_trained_weights(tiny: Path, tmp_path: Path) -> None:
     from drone_nav.config import ConfigError
 

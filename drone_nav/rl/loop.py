@@ -7,7 +7,8 @@ first when the config has an ``imitation`` table, then per iteration:
 2. :func:`compute_advantages` -- GAE (lambda = 1: the paper's rewards-to-go minus V);
 3. :func:`update` -- ``epochs`` passes of minibatches of the clipped PPO loss, then the observation statistics;
 4. :func:`log_row` -- finished episodes, reward terms, losses, timings -> one row of metrics.csv;
-5. :func:`evaluate_policy` -- every ``eval_every`` iterations, the deterministic policy on fixed episodes;
+5. :func:`timed_evaluation` -- every ``eval_every`` iterations, the deterministic policy on fixed episodes
+   (those but the run's last in a worker process beside the next collection, :mod:`drone_nav.rl.evalproc`);
 6. :func:`checkpoint` -- ``latest.pt`` every iteration, ``best.pt`` on a better evaluation.
 
 Each iteration's randomness is derived from (seed, iteration), so a run resumed from a checkpoint replays
@@ -18,11 +19,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import time
 from collections.abc import Callable
+from concurrent.futures import Future
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -43,6 +46,7 @@ from drone_nav.envs.sources import MixedWorlds
 from drone_nav.rl import ppo
 from drone_nav.rl.checkpoint import fits, load_checkpoint, world_description
 from drone_nav.rl.collection import LocalCollection, RayCollection, RayOptions, WorkerLostError
+from drone_nav.rl.evalproc import EvalProcess
 from drone_nav.rl.evaluate import EvalResult, evaluate
 from drone_nav.rl.models import make_actor, make_critic
 from drone_nav.rl.policy import PolicyPilot
@@ -69,6 +73,9 @@ class LoopOptions:
     """A new run starts from this checkpoint's actor, critic and observation statistics."""
     ray: RayOptions | None = None
     """Collect on Ray workers (None: in this process)."""
+    background_eval: Literal["auto", "on", "off"] = "auto"
+    """Fly each evaluation but the run's last in a worker process beside the next collection (the same figures
+    as in turn): 'auto' does so for evaluations of at least :data:`BACKGROUND_EVAL_FRAMES` env steps."""
     backend: dict[str, Any] = field(default_factory=lambda: {"kind": "local"})
     """The backend as written into config.json and the summary."""
 
@@ -147,8 +154,14 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
     if ckpt is not None:
         torch.set_rng_state(ckpt["rng"])  # (each iteration reseeds from (seed, iteration) anyway)
 
-    def state(it: int) -> dict[str, Any]:
-        return checkpoint_state(config, shown, learner, hist, it)
+    def state(it: int, rng: torch.Tensor | None = None) -> dict[str, Any]:
+        return checkpoint_state(config, shown, learner, hist, it, rng)
+
+    # Evaluations but the run's last fly in a worker process beside the next collection (started now, so that
+    # its start-up overlaps DAgger or the first collection); an iteration is logged and checkpointed once its
+    # evaluation is back, before the next update. The figures are those of flying it in turn.
+    worker = EvalProcess(judged, cfg, env_cfg, drone_cfg) if background_eval(opts, cfg, env_cfg) else None
+    pending: tuple[int, dict[str, Any], Future[tuple[EvalResult, float]], torch.Tensor] | None = None
 
     dagger_summary: dict[str, Any] | None = None
     if "imitation" in config and ckpt is None:
@@ -162,10 +175,41 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
     start, last, last_eval = hist.iteration, hist.iteration, None
     bar = tqdm(total=cfg.iterations * cfg.frames_per_batch, initial=hist.frames, unit="frame", unit_scale=True,
                dynamic_ncols=True, disable=not opts.progress)
+
+    def finish(it: int, row: dict[str, Any], ev: EvalResult | None, rng: torch.Tensor | None = None) -> bool:
+        """Log and checkpoint iteration ``it`` (with its evaluation, if any); True when the run should stop."""
+        nonlocal last, last_eval
+        if ev is not None:
+            last_eval = ev
+            row.update(eval_success=ev.success, eval_collision=ev.collision, eval_timeout=ev.timeout,
+                       eval_return=ev.mean_return, eval_time_to_goal=ev.mean_time_to_goal)
+            if opts.target_success is not None and hist.solved_s is None and ev.success >= opts.target_success:
+                hist.solved_s = hist.wall
+        run.log(row, hist.frames)
+        bar.update(cfg.frames_per_batch)
+        bar.set_postfix(ret=f"{row['return_mean']:.2f}", succ=f"{row['success']:.2f}",
+                        coll=f"{row['collision']:.2f}", eval=f"{ev.success:.2f}" if ev else "-", refresh=False)
+        last = it + 1
+        checkpoint(run, hist, ev, lambda: state(it + 1, rng))
+        return (opts.stop_after is not None and last - start >= opts.stop_after) or (
+            opts.target_success is not None and hist.solved_s is not None)
+
+    def finish_pending() -> bool:
+        """Finish the iteration whose evaluation is flying in the worker, if any (waits for it)."""
+        nonlocal pending
+        if pending is None:
+            return False
+        it_done, row_done, future, rng = pending
+        pending = None
+        ev, row_done["eval_s"] = future.result()
+        return finish(it_done, row_done, ev, rng)
+
     for it in range(start, cfg.iterations):
         t0 = time.perf_counter()
-        data = collect(collection, it, run, hist, bar)
+        data = collect(collection, it, run, hist, bar, before_stop=finish_pending)
         t_collect = time.perf_counter() - t0
+        if finish_pending():  # the previous iteration's evaluation reached the target: this batch goes unused
+            break
         t1 = time.perf_counter()
         compute_advantages(learner, data)
         losses = update(learner, cfg, data, it, critic_only=it < warmup)
@@ -179,22 +223,17 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
         final = it == cfg.iterations - 1 or (opts.stop_after is not None and it + 1 - start >= opts.stop_after)
         ev = None
         if final or (cfg.eval_every and (it + 1) % cfg.eval_every == 0):
-            t2 = time.perf_counter()
-            ev = last_eval = evaluate_policy(eval_core, learner, collection, env_cfg, cfg)
-            row.update(eval_s=round(time.perf_counter() - t2, 3), eval_success=ev.success, eval_collision=ev.collision,
-                       eval_timeout=ev.timeout, eval_return=ev.mean_return, eval_time_to_goal=ev.mean_time_to_goal)
-            if opts.target_success is not None and hist.solved_s is None and ev.success >= opts.target_success:
-                hist.solved_s = hist.wall
-        run.log(row, hist.frames)
-        bar.update(cfg.frames_per_batch)
-        bar.set_postfix(ret=f"{row['return_mean']:.2f}", succ=f"{row['success']:.2f}",
-                        coll=f"{row['collision']:.2f}", eval=f"{ev.success:.2f}" if ev else "-", refresh=False)
-
-        last = it + 1
-        checkpoint(run, hist, ev, lambda n=last: state(n))
-        if (opts.stop_after is not None and last - start >= opts.stop_after) or (
-                opts.target_success is not None and hist.solved_s is not None):
+            loc, scale = collection.obs_norm()
+            if worker is not None and not final:
+                pending = (it, row, worker.submit(learner.actor, loc, scale), torch.get_rng_state())
+                continue
+            ev, row["eval_s"] = timed_evaluation(eval_core, PolicyPilot(learner.actor, loc, scale, env_cfg, cfg),
+                                                 cfg.eval_seed)
+        if finish(it, row, ev):
             break
+    finish_pending()
+    if worker is not None:
+        worker.shutdown()
 
     bar.close()
     collection.shutdown()
@@ -209,8 +248,8 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
 
 
 # ---------------------------------------------------------------------------------------------- the phases
-def collect(collection: LocalCollection | RayCollection, it: int, run: RunDir, hist: History,
-            bar: tqdm) -> TensorDictBase:
+def collect(collection: LocalCollection | RayCollection, it: int, run: RunDir, hist: History, bar: tqdm,
+            before_stop: Callable[[], object] = lambda: None) -> TensorDictBase:
     """Iteration ``it``'s batch (num_envs, steps_per_env), observations standardised.
 
     Raises:
@@ -219,6 +258,7 @@ def collect(collection: LocalCollection | RayCollection, it: int, run: RunDir, h
     try:
         return collection.next_batch(it)
     except WorkerLostError as err:
+        before_stop()  # the previous iteration, if its evaluation was still flying, is logged and saved first
         bar.close()
         collection.shutdown()
         run.close()
@@ -305,11 +345,24 @@ def log_row(it: int, cfg: PPOConfig, data: TensorDictBase, losses: dict[str, lis
     return row
 
 
-def evaluate_policy(eval_core: NavCore, learner: Learner, collection: LocalCollection | RayCollection,
-                    env_cfg: EnvConfig, cfg: PPOConfig) -> EvalResult:
-    """The deterministic policy (mean action) with the statistics in use, on ``eval_episodes`` fixed episodes."""
-    loc, scale = collection.obs_norm()
-    return evaluate(eval_core, PolicyPilot(learner.actor, loc, scale, env_cfg, cfg), seed=cfg.eval_seed)
+def timed_evaluation(eval_core: NavCore, pilot: PolicyPilot, seed: int) -> tuple[EvalResult, float]:
+    """The deterministic policy on ``eval_episodes`` fixed episodes (:func:`~drone_nav.rl.evaluate.evaluate`)
+    and the wall time it took, s."""
+    t = time.perf_counter()
+    ev = evaluate(eval_core, pilot, seed=seed)
+    return ev, round(time.perf_counter() - t, 3)
+
+
+BACKGROUND_EVAL_FRAMES = 10_000
+"""An evaluation of at least this many env steps (``eval_episodes`` x ``max_episode_steps``) is worth its own
+process on a machine with two or more cores (the worker costs a few seconds to start and ~0.3 GB)."""
+
+
+def background_eval(opts: LoopOptions, cfg: PPOConfig, env_cfg: EnvConfig) -> bool:
+    """Whether evaluations fly in a worker process (:attr:`LoopOptions.background_eval`; 'auto' by size)."""
+    if opts.background_eval != "auto":
+        return opts.background_eval == "on"
+    return (os.cpu_count() or 1) >= 2 and cfg.eval_episodes * env_cfg.max_episode_steps >= BACKGROUND_EVAL_FRAMES
 
 
 def checkpoint(run: RunDir, hist: History, ev: EvalResult | None, state: Callable[[], dict[str, Any]]) -> None:
@@ -327,12 +380,14 @@ def checkpoint(run: RunDir, hist: History, ev: EvalResult | None, state: Callabl
 
 # ---------------------------------------------------------------------------------------------- state
 def checkpoint_state(config: dict[str, Any], shown: World, learner: Learner, hist: History,
-                     iteration: int) -> dict[str, Any]:
-    """The checkpoint dict (:mod:`drone_nav.rl.checkpoint`) after ``iteration`` iterations."""
+                     iteration: int, rng: torch.Tensor | None = None) -> dict[str, Any]:
+    """The checkpoint dict (:mod:`drone_nav.rl.checkpoint`) after ``iteration`` iterations; ``rng`` is torch's
+    generator state at that iteration's end (default: now)."""
     return {"config": config, "world": world_description(shown), "iteration": iteration, "frames": hist.frames,
             "wall_time": hist.wall, "actor": learner.actor.state_dict(), "critic": learner.critic.state_dict(),
             "optimizer": learner.optimizer.state_dict(),
-            "obs_stats": learner.stats.state_dict() if learner.stats else {}, "rng": torch.get_rng_state(),
+            "obs_stats": learner.stats.state_dict() if learner.stats else {},
+            "rng": torch.get_rng_state() if rng is None else rng,
             "history": {"returns": torch.tensor(hist.returns, dtype=torch.float64),
                         "best_success": hist.best_success, "best_time": hist.best_time, "solved_s": hist.solved_s}}
 
