@@ -93,6 +93,39 @@ def test_evaluation_in_a_worker_process_gives_the_same_run(tmp_path: Path) -> No
         assert torch.equal(a["history"]["returns"], b["history"]["returns"])
 
 
+def test_a_lost_evaluation_worker_falls_back_to_evaluating_in_turn(tmp_path: Path,
+                                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    """When the worker process dies, its evaluation is flown in the learner (same figures) and the run goes on."""
+    from concurrent.futures import Future
+    from concurrent.futures.process import BrokenProcessPool
+
+    import drone_nav.rl.loop as loop
+
+    class DeadWorker:
+        def __init__(self, *args: object) -> None:
+            pass
+
+        def submit(self, *args: object) -> Future:
+            f: Future = Future()
+            f.set_exception(BrokenProcessPool("killed"))
+            return f
+
+        def shutdown(self) -> None:
+            pass
+
+    preset = tmp_path / "p.toml"
+    preset.write_text(tiny_preset(epochs=1, total_frames=480, eval_episodes=3))
+    main(["--preset-file", str(preset), "--run-dir", str(tmp_path / "off"), "--no-progress",
+          "--background-eval", "off"])
+    monkeypatch.setattr(loop, "EvalProcess", DeadWorker)
+    with pytest.warns(UserWarning, match="evaluation worker lost"):
+        main(["--preset-file", str(preset), "--run-dir", str(tmp_path / "dead"), "--no-progress",
+              "--background-eval", "on"])
+    ra, rb = _rows(tmp_path / "dead"), _rows(tmp_path / "off")
+    assert len(ra) == 3 and [{k: v for k, v in x.items() if k not in TIMING} for x in ra] == \
+           [{k: v for k, v in y.items() if k not in TIMING} for y in rb]
+
+
 def test_init_from_starts_a_new_run_from_trained_weights(tiny: Path, tmp_path: Path) -> None:
     from drone_nav.config import ConfigError
 

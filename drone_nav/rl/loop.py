@@ -21,8 +21,10 @@ import dataclasses
 import math
 import os
 import time
+import warnings
 from collections.abc import Callable
 from concurrent.futures import Future
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -196,12 +198,19 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
 
     def finish_pending() -> bool:
         """Finish the iteration whose evaluation is flying in the worker, if any (waits for it)."""
-        nonlocal pending
+        nonlocal pending, worker
         if pending is None:
             return False
         it_done, row_done, future, rng = pending
         pending = None
-        ev, row_done["eval_s"] = future.result()
+        try:
+            ev, row_done["eval_s"] = future.result()
+        except BrokenProcessPool as err:  # the worker died: fly it here (the weights have not moved since)
+            warnings.warn(f"evaluation worker lost ({err}); evaluating in this process from now on", stacklevel=2)
+            worker = None
+            loc, scale = collection.obs_norm()
+            ev, row_done["eval_s"] = timed_evaluation(eval_core, PolicyPilot(learner.actor, loc, scale, env_cfg, cfg),
+                                                      cfg.eval_seed)
         return finish(it_done, row_done, ev, rng)
 
     for it in range(start, cfg.iterations):
