@@ -26,7 +26,8 @@ from drone_nav.envs.core import GeneratedWorlds, NavCore
 from drone_nav.world import default_world
 
 
-def _run_core(core: NavCore, steps: int, rng: np.random.Generator) -> float:
+def env_rate(core: NavCore, steps: int, rng: np.random.Generator) -> float:
+    """Env steps/s of ``core`` (all its environments) under random actions with partial resets."""
     core.reset()
     actions = rng.uniform(-1, 1, (steps, core.nsim, 2))
     t0 = time.perf_counter()
@@ -67,7 +68,7 @@ def main() -> None:
         tenv = DroneNavBatchEnv(num_envs=n, env_cfg=cfg)
         tenv.rollout(5, break_when_any_done=False)
         _run_physics(fixed, 10)
-        _run_core(fixed, 10, rng)  # warm-up (numba compilation of the task loops)
+        env_rate(fixed, 10, rng)  # warm-up (numba compilation of the task loops)
 
         def torchrl_rate(tenv: DroneNavBatchEnv = tenv, n: int = n, steps: int = steps) -> float:
             t0 = time.perf_counter()
@@ -77,8 +78,8 @@ def main() -> None:
         phys = env = gen = trl = 0.0
         for _ in range(args.repeats):  # interleaved, best of each: the ratios come from the same minutes
             phys = max(phys, _run_physics(fixed, steps))
-            env = max(env, _run_core(fixed, steps, rng))
-            gen = max(gen, _run_core(generating, steps, rng))
+            env = max(env, env_rate(fixed, steps, rng))
+            gen = max(gen, env_rate(generating, steps, rng))
             trl = max(trl, torchrl_rate())
         rows.append({"num_envs": n, "physics_steps_per_s": phys, "env_steps_per_s": env,
                      "env_generated_steps_per_s": gen, "torchrl_steps_per_s": trl,

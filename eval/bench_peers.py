@@ -25,10 +25,10 @@ import json
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
+from bench_env import env_rate  # eval/ is on sys.path: this script's own directory
 
 from drone_nav.envs.core import NavCore
 from drone_nav.world import default_world
@@ -37,19 +37,6 @@ HERE = Path(__file__).resolve().parent
 PEER_ENV = "DRONE_NAV_PEER_PYTHON"
 MARK = "@peer "
 """Prefix of the worker's answer lines (eval/peer_crazyflow.py)."""
-
-
-def drone_nav_rate(core: NavCore, steps: int, rng: np.random.Generator) -> float:
-    """Env steps/s of ``core`` (all its environments) under random actions with partial resets."""
-    core.reset()
-    actions = rng.uniform(-1, 1, (steps, core.nsim, 2))
-    t0 = time.perf_counter()
-    for k in range(steps):
-        _, _, _, code = core.step(actions[k])
-        done = np.flatnonzero(code != 0)
-        if done.size:
-            core.reset(done)
-    return core.nsim * steps / (time.perf_counter() - t0)
 
 
 class Peer:
@@ -104,12 +91,12 @@ def main() -> None:
     cores = {n: NavCore(default_world(), n, seed=0) for n in args.sizes}
     steps = {n: args.steps if n < 256 else max(50, args.steps // 2) for n in args.sizes}
     for n in args.sizes:  # warm-up of both (numba, JAX compilation, first-touch memory)
-        drone_nav_rate(cores[n], 20, rng)
+        env_rate(cores[n], 20, rng)
         peer.rate(n, 20, args.peer_freq)
     best = {n: {"drone_nav": 0.0, "crazyflow": 0.0} for n in args.sizes}
     for _ in range(args.repeats):
         for n in args.sizes:
-            best[n]["drone_nav"] = max(best[n]["drone_nav"], drone_nav_rate(cores[n], steps[n], rng))
+            best[n]["drone_nav"] = max(best[n]["drone_nav"], env_rate(cores[n], steps[n], rng))
             best[n]["crazyflow"] = max(best[n]["crazyflow"], peer.rate(n, steps[n], args.peer_freq))
     peer.close()
     print(f"env steps/s (1 step = {1000 // args.peer_freq} ms simulated for Crazyflow, 20 ms for drone_nav), "
