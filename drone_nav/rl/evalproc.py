@@ -11,7 +11,6 @@ flying it in turn in the learner (tested).
 from __future__ import annotations
 
 import multiprocessing as mp
-import time
 from concurrent.futures import Future, ProcessPoolExecutor
 from typing import Any
 
@@ -23,7 +22,7 @@ from drone_nav.config.env import EnvConfig
 from drone_nav.config.ppo import PPOConfig
 from drone_nav.envs.core import NavCore
 from drone_nav.envs.sources import WorldSource
-from drone_nav.rl.evaluate import EvalResult, evaluate
+from drone_nav.rl.evaluate import EvalResult, timed_evaluate
 from drone_nav.rl.models import make_actor
 from drone_nav.rl.policy import PolicyPilot
 from drone_nav.world.layout import World
@@ -45,11 +44,8 @@ def _start(world: World | WorldSource, cfg: PPOConfig, env_cfg: EnvConfig, drone
 def _evaluate(actor_state: dict[str, torch.Tensor], loc: torch.Tensor, scale: torch.Tensor) -> tuple[EvalResult, float]:
     """In the worker: the learner's policy on the fixed evaluation episodes, and the wall time it took (s)."""
     w = _WORKER
-    t = time.perf_counter()
     w["actor"].load_state_dict(actor_state)
-    pilot = PolicyPilot(w["actor"], loc, scale, w["env_cfg"], w["cfg"])
-    ev = evaluate(w["core"], pilot, seed=w["cfg"].eval_seed)
-    return ev, time.perf_counter() - t
+    return timed_evaluate(w["core"], PolicyPilot(w["actor"], loc, scale, w["env_cfg"], w["cfg"]), w["cfg"].eval_seed)
 
 
 def _ready() -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import asdict, dataclass
 
 from drone_nav import task
@@ -53,3 +54,10 @@ def evaluate(core: NavCore, pilot: Pilot, seed: int | None = None) -> EvalResult
         mean_return=float(f.returns.mean()),
         mean_time_to_goal=float(f.steps[arrived].mean() * f.dt) if arrived.any() else float("nan"),
     )
+
+
+def timed_evaluate(core: NavCore, pilot: Pilot, seed: int | None = None) -> tuple[EvalResult, float]:
+    """:func:`evaluate` and the wall time it took, s (rounded to ms: metrics.csv's ``eval_s``)."""
+    t = time.perf_counter()
+    ev = evaluate(core, pilot, seed)
+    return ev, round(time.perf_counter() - t, 3)

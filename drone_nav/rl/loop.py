@@ -7,8 +7,9 @@ first when the config has an ``imitation`` table, then per iteration:
 2. :func:`compute_advantages` -- GAE (lambda = 1: the paper's rewards-to-go minus V);
 3. :func:`update` -- ``epochs`` passes of minibatches of the clipped PPO loss, then the observation statistics;
 4. :func:`log_row` -- finished episodes, reward terms, losses, timings -> one row of metrics.csv;
-5. :func:`timed_evaluation` -- every ``eval_every`` iterations, the deterministic policy on fixed episodes
-   (those but the run's last in a worker process beside the next collection, :mod:`drone_nav.rl.evalproc`);
+5. :func:`~drone_nav.rl.evaluate.timed_evaluate` -- every ``eval_every`` iterations, the deterministic policy on
+   fixed episodes (those but the run's last in a worker process beside the next collection,
+   :mod:`drone_nav.rl.evalproc`);
 6. :func:`checkpoint` -- ``latest.pt`` every iteration, ``best.pt`` on a better evaluation.
 
 Each iteration's randomness is derived from (seed, iteration), so a run resumed from a checkpoint replays
@@ -49,7 +50,7 @@ from drone_nav.rl import ppo
 from drone_nav.rl.checkpoint import fits, load_checkpoint, world_description
 from drone_nav.rl.collection import LocalCollection, RayCollection, RayOptions, WorkerLostError
 from drone_nav.rl.evalproc import EvalProcess
-from drone_nav.rl.evaluate import EvalResult, evaluate
+from drone_nav.rl.evaluate import EvalResult, timed_evaluate
 from drone_nav.rl.models import make_actor, make_critic
 from drone_nav.rl.policy import PolicyPilot
 from drone_nav.rl.run import RunDir
@@ -209,7 +210,7 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
             warnings.warn(f"evaluation worker lost ({err}); evaluating in this process from now on", stacklevel=2)
             worker = None
             loc, scale = collection.obs_norm()
-            ev, row_done["eval_s"] = timed_evaluation(eval_core, PolicyPilot(learner.actor, loc, scale, env_cfg, cfg),
+            ev, row_done["eval_s"] = timed_evaluate(eval_core, PolicyPilot(learner.actor, loc, scale, env_cfg, cfg),
                                                       cfg.eval_seed)
         return finish(it_done, row_done, ev, rng)
 
@@ -236,7 +237,7 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
             if worker is not None and not final:
                 pending = (it, row, worker.submit(learner.actor, loc, scale), torch.get_rng_state())
                 continue
-            ev, row["eval_s"] = timed_evaluation(eval_core, PolicyPilot(learner.actor, loc, scale, env_cfg, cfg),
+            ev, row["eval_s"] = timed_evaluate(eval_core, PolicyPilot(learner.actor, loc, scale, env_cfg, cfg),
                                                  cfg.eval_seed)
         if finish(it, row, ev):
             break
@@ -352,14 +353,6 @@ def log_row(it: int, cfg: PPOConfig, data: TensorDictBase, losses: dict[str, lis
     if "policy_version" in data.keys():  # noqa: SIM118 -- Ray: which weights collected this batch
         row["policy_lag"] = int(it - data["policy_version"].min())
     return row
-
-
-def timed_evaluation(eval_core: NavCore, pilot: PolicyPilot, seed: int) -> tuple[EvalResult, float]:
-    """The deterministic policy on ``eval_episodes`` fixed episodes (:func:`~drone_nav.rl.evaluate.evaluate`)
-    and the wall time it took, s."""
-    t = time.perf_counter()
-    ev = evaluate(eval_core, pilot, seed=seed)
-    return ev, round(time.perf_counter() - t, 3)
 
 
 BACKGROUND_EVAL_FRAMES = 10_000
