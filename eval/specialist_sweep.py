@@ -9,6 +9,9 @@ under the run's own controller envelope).
     python eval/specialist_sweep.py --suite eval/suites/paper --random 10 --out runs/sweep
     python eval/specialist_sweep.py --world eval/suites/paper/paper-lattice.json --preset paper
 
+``--full-budget`` trains every world for the whole ``--frames`` (the preset unchanged, as a user runs it)
+and still reports the first evaluation at ``--target`` (frames, wall s) from the run's metrics.csv.
+
 ``--extra-frames N`` (a second pass over a finished sweep) resumes every world's run for N more frames
 after its solve and flies its best.pt again (best = highest success, then the fastest): how fast the
 specialist gets once it has found the way (columns ``+N``).
@@ -21,6 +24,7 @@ written to ``--out``/sweep.json holds every row; an interrupted sweep skips worl
 from __future__ import annotations
 
 import argparse
+import csv
 import dataclasses
 import json
 import shutil
@@ -65,14 +69,17 @@ def sweep_world(world: Path, args: argparse.Namespace) -> dict[str, Any]:
     if run_dir.exists():  # an interrupted world of this sweep: start it again
         shutil.rmtree(run_dir)
     preset = ["--preset-file", str(args.preset_file)] if args.preset_file else ["--preset", args.preset]
-    train = _summary(_run([sys.executable, "-m", "drone_nav.train", *preset, "--world-file", str(world),
-                           "--target-success", str(args.target), "--total-frames", str(args.frames),
-                           "--seed", str(args.seed), "--run-dir", str(run_dir), "--no-progress"]))
+    stop = [] if args.full_budget else ["--target-success", str(args.target)]
+    train = _summary(_run([sys.executable, "-m", "drone_nav.train", *preset, "--world-file", str(world), *stop,
+                           "--total-frames", str(args.frames), "--seed", str(args.seed), "--run-dir",
+                           str(run_dir), "--no-progress"]))
     ev_json = run_dir / "eval.json"
     o = _evaluate(run_dir, world, args.episodes, ev_json)
     doc = json.loads(ev_json.read_text())
-    row = {"world": world.stem, "solved": train["solved_s"] is not None, "frames": train["frames"],
-           "train_s": train["time_s"], "solved_s": train["solved_s"], "success": o["success_rate"],
+    first = first_solve(run_dir / "metrics.csv", args.target)
+    row = {"world": world.stem, "solved": first is not None, "frames": train["frames"],
+           "solved_frames": None if first is None else first[0], "train_s": train["time_s"],
+           "solved_s": None if first is None else first[1], "success": o["success_rate"],
            "collision": o["collision_rate"], "time_s": o["mean_time_to_goal_s"],
            "accel_bound_s": doc["worlds"][0]["accel_bound_s"], "over_accel": o.get("time_over_accel_bound"),
            "max_speed": o.get("max_speed_mps")}
@@ -83,6 +90,15 @@ def sweep_world(world: Path, args: argparse.Namespace) -> dict[str, Any]:
         bo = json.loads(b_json.read_text())["pilots"]["baseline"]["overall"]
         row[f"{kind}_success"], row[f"{kind}_time_s"] = bo["success_rate"], bo["mean_time_to_goal_s"]
     return row
+
+
+def first_solve(metrics: Path, target: float) -> tuple[int, float] | None:
+    """(frames, wall s) of the first logged evaluation with success >= ``target`` in a run's metrics.csv."""
+    with metrics.open() as f:
+        for rec in csv.DictReader(f):
+            if rec.get("eval_success") and float(rec["eval_success"]) >= target:
+                return int(rec["frames"]), float(rec["time_s"])
+    return None
 
 
 def _evaluate(run_dir: Path, world: Path, episodes: int, out: Path) -> dict[str, Any]:
@@ -108,12 +124,13 @@ def _fmt(x: Any, spec: str) -> str:
 
 
 def print_table(rows: list[dict[str, Any]]) -> None:
-    head = (f"{'world':<22}{'95 %?':>6}{'frames':>10}{'train s':>9}{'success':>9}{'coll':>6}{'time s':>8}"
+    head = (f"{'world':<22}{'95 % at':>9}{'(wall s)':>9}{'frames':>10}{'train s':>9}{'success':>9}{'coll':>6}{'time s':>8}"
             f"{'bound s':>9}{'x bound':>9}{'vmax':>6}{'pid s':>7}{'expert s':>9}")
     print(head)
     print("-" * len(head))
     for r in rows:
-        print(f"{r['world']:<22}{'yes' if r['solved'] else 'no':>6}{r['frames']:>10}{r['train_s']:>9.0f}"
+        print(f"{r['world']:<22}{_fmt(r.get('solved_frames'), 'd'):>9}{_fmt(r.get('solved_s'), '.0f'):>9}"
+              f"{r['frames']:>10}{r['train_s']:>9.0f}"
               f"{r['success']:>9.2f}{r['collision']:>6.2f}{_fmt(r['time_s'], '.2f'):>8}"
               f"{_fmt(r['accel_bound_s'], '.2f'):>9}{_fmt(r['over_accel'], '.2f'):>9}{_fmt(r['max_speed'], '.1f'):>6}"
               f"{_fmt(r.get('pid_time_s'), '.2f'):>7}{_fmt(r.get('expert_time_s'), '.2f'):>9}")
@@ -139,6 +156,9 @@ def main() -> None:
     ap.add_argument("--preset-file", type=Path, default=None, help="preset file instead of --preset")
     ap.add_argument("--frames", type=int, default=5_000_000, help="training budget per world, frames")
     ap.add_argument("--target", type=float, default=0.95, help="stop training at this evaluation success")
+    ap.add_argument("--full-budget", action="store_true", help="train every world for the whole --frames (the "
+                    "preset run unchanged, as a user would) instead of stopping at --target; the table still "
+                    "gives the frames and wall time of the first evaluation at --target")
     ap.add_argument("--seed", type=int, default=0, help="training seed (one run per world)")
     ap.add_argument("--episodes", type=int, default=100, help="evaluation episodes per pilot")
     ap.add_argument("--no-baselines", dest="baselines", action="store_false", help="skip the pid/expert flights")
