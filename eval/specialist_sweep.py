@@ -124,8 +124,8 @@ def _fmt(x: Any, spec: str) -> str:
 
 
 def print_table(rows: list[dict[str, Any]]) -> None:
-    head = (f"{'world':<22}{'95 % at':>9}{'(wall s)':>9}{'frames':>10}{'train s':>9}{'success':>9}{'coll':>6}{'time s':>8}"
-            f"{'bound s':>9}{'x bound':>9}{'vmax':>6}{'pid s':>7}{'expert s':>9}")
+    head = (f"{'world':<22}{'95 % at':>9}{'(wall s)':>9}{'frames':>10}{'train s':>9}{'success':>9}{'coll':>6}"
+            f"{'time s':>8}{'bound s':>9}{'x bound':>9}{'vmax':>6}{'pid s':>7}{'expert s':>9}")
     print(head)
     print("-" * len(head))
     for r in rows:

@@ -1,0 +1,37 @@
+"""eval/specialist_sweep.py's reading of a run's metrics.csv (the first evaluation at the target)."""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _sweep():
+    spec = importlib.util.spec_from_file_location("specialist_sweep", ROOT / "eval" / "specialist_sweep.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _metrics(path: Path, rows: list[tuple[int, float, str]]) -> Path:
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["iteration", "frames", "time_s", "eval_success"])
+        for i, (frames, t, ev) in enumerate(rows):
+            w.writerow([i, frames, t, ev])
+    return path
+
+
+def test_first_solve_is_the_first_logged_evaluation_at_the_target(tmp_path: Path) -> None:
+    sweep = _sweep()
+    # rows without an evaluation have an empty eval_success; 0.94 is below 0.95, 0.96 then 1.0 are not
+    m = _metrics(tmp_path / "m.csv", [(100, 1.0, ""), (200, 2.0, "0.94"), (300, 3.0, ""), (400, 4.5, "0.96"),
+                                       (500, 5.0, "1.0")])
+    assert sweep.first_solve(m, 0.95) == (400, 4.5)
+    assert sweep.first_solve(m, 0.94) == (200, 2.0)  # at the target counts
+    assert sweep.first_solve(m, 1.0) == (500, 5.0)
+    never = _metrics(tmp_path / "n.csv", [(100, 1.0, "0.5"), (200, 2.0, "")])
+    assert sweep.first_solve(never, 0.95) is None
