@@ -3,7 +3,7 @@
     python eval/bench_ray.py throughput [--iterations 6] [--json OUT]
     python eval/bench_ray.py learning [--seeds 0 1 2] [--frames 1000000] [--workers 2] [--json OUT]
 
-throughput: the fast preset (64 drones, 25,600 frames per iteration) trained locally, on Ray with 1 worker
+throughput: the fast preset (64 drones, 12,800 frames per iteration) trained locally, on Ray with 1 worker
   and with 2 workers; frames/s over the iterations after the first (start-up excluded) and, for Ray, the
   per-iteration weight broadcast, the slowest worker's own collection time, the rest of the collection
   wait (serialisation, transfer, scheduling: "transfer") and the batch size in bytes, from metrics.csv.
@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import re
 import tempfile
 import time
 from pathlib import Path
@@ -28,7 +29,9 @@ from drone_nav.train import main as train_main
 
 
 def _preset(tmp: Path, eval_every: int) -> Path:
-    text = (PRESET_DIR / "fast.toml").read_text().replace("eval_every = 2", f"eval_every = {eval_every}")
+    text, n = re.subn(r"(?m)^eval_every = \d+.*$", f"eval_every = {eval_every}", (PRESET_DIR / "fast.toml").read_text())
+    if n != 1:
+        raise RuntimeError(f"{PRESET_DIR / 'fast.toml'}: expected one 'eval_every = N' line, found {n}")
     path = tmp / f"fast_eval{eval_every}.toml"
     path.write_text(text)
     return path
