@@ -146,6 +146,22 @@ def print_table(rows: list[dict[str, Any]]) -> None:
     print(f"{solved} of {len(rows)} worlds reached the target success within the budget")
 
 
+def print_markdown(rows: list[dict[str, Any]]) -> None:
+    """The table as Markdown (docs/figures.md's form); times in s, speeds in m/s."""
+    print("| world | ≥ 95 % after | wall | success | time to goal | × accel bound | max speed | PID | expert |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        f = r.get("solved_frames")
+        solved = "not within the budget" if f is None else f"{f / 1e6:.2f} M frames"
+        wall = "-" if r.get("solved_s") is None else f"{r['solved_s']:.0f} s"
+        pid = ("-" if "pid_success" not in r else
+               f"{100 * r['pid_success']:.0f} % / {_fmt(r['pid_time_s'], '.2f')} s")
+        expert = ("-" if "expert_success" not in r else
+                  f"{100 * r['expert_success']:.0f} % / {_fmt(r['expert_time_s'], '.2f')} s")
+        print(f"| {r['world']} | {solved} | {wall} | {100 * r['success']:.0f} % | {_fmt(r['time_s'], '.2f')} s | "
+              f"{_fmt(r['over_accel'], '.2f')} | {_fmt(r['max_speed'], '.1f')} m/s | {pid} | {expert} |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--suite", type=Path, action="append", default=[], help="directory of world files")
@@ -163,6 +179,7 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=100, help="evaluation episodes per pilot")
     ap.add_argument("--no-baselines", dest="baselines", action="store_false", help="skip the pid/expert flights")
     ap.add_argument("--out", type=Path, default=Path("runs/sweep"), help="run directories and sweep.json")
+    ap.add_argument("--markdown", action="store_true", help="print the table as Markdown too")
     ap.add_argument("--extra-frames", type=int, default=0, help="second pass: resume each finished world for N "
                     "more frames and fly it again")
     args = ap.parse_args()
@@ -186,6 +203,8 @@ def main() -> None:
         store.write_text(json.dumps(rows, indent=2))
         print(f"done {w.stem}: {rows[-1]}", flush=True)
     print_table(rows)
+    if args.markdown:
+        print_markdown(rows)
 
 
 if __name__ == "__main__":
