@@ -185,7 +185,9 @@ def test_fast_preset_is_default_and_valid() -> None:
     cfg = resolve_config(TrainArgs())
     assert cfg["preset"] == str(PRESET_DIR / "fast.toml")
     p = PPOConfig.from_dict(cfg["ppo"])
-    assert p.steps_per_env >= cfg["env"]["max_episode_steps"]
+    # 200-step batches cut the 400-step episodes (bootstrapped: tests/test_batch_cut.py); 100 did not learn
+    # (train/README.md), so a batch must still hold at least half an episode
+    assert 2 * p.steps_per_env >= cfg["env"]["max_episode_steps"]
 
 
 def test_num_envs_override_keeps_steps_per_env() -> None:

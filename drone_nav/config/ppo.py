@@ -27,8 +27,10 @@ class PPOConfig:
     """Parallel simulated drones stepped together (-)."""
     frames_per_batch: int = 25_600
     """Frames collected per iteration over all drones (Table 2 "timesteps per batch"); must be a multiple of
-    num_envs. Every drone is reset at the start of each iteration (Algorithm 1 line 4), so keep
-    frames_per_batch / num_envs >= the episode limit to let every drone fly one full-length episode."""
+    num_envs. Every drone is reset at the start of each iteration (Algorithm 1 line 4): with
+    frames_per_batch / num_envs below the episode limit, training episodes are cut there (bootstrapped with
+    V, not ended). The fast preset's 200 of 400 steps learn faster per frame; 100 did not learn
+    (train/README.md)."""
     total_frames: int = 10_000_000
     """Training budget, frames (Table 2 "max steps"); rounded down to whole iterations. 0 (no PPO) is
     allowed only after DAgger (a preset's ``[imitation]`` table)."""
