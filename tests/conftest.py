@@ -10,7 +10,7 @@ if os.environ["MUJOCO_GL"] in ("egl", "osmesa"):  # PyOpenGL must use the same p
     os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 import pytest
 
@@ -70,3 +70,14 @@ def offscreen_gl() -> None:
                                                        "</visual></mujoco>"), 8, 8).close()
     except gl.RenderError as err:
         pytest.skip(f"no offscreen GL on this machine: {err}")
+
+
+def one_line_refusal(capsys: pytest.CaptureFixture[str], call: Callable[[], object], prog: str) -> str:
+    """Run a CLI entry point that must refuse: exit status 2 and one stderr line ``"<prog>: error: ..."``;
+    returns that line."""
+    with pytest.raises(SystemExit) as exc:
+        call()
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"{prog}: error: "), err
+    return err

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import one_line_refusal
 
 from drone_nav.eval import _parse, _worlds, cli
 from drone_nav.eval import main as eval_main
@@ -19,12 +20,7 @@ REPO = Path(__file__).resolve().parent.parent
 
 
 def _refused(capsys: pytest.CaptureFixture[str], *argv: str) -> str:
-    with pytest.raises(SystemExit) as exc:
-        cli(list(argv))
-    assert exc.value.code == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and err.startswith("drone_nav.eval: error: "), err
-    return err
+    return one_line_refusal(capsys, lambda: cli(list(argv)), "drone_nav.eval")
 
 
 def _wall(path: Path) -> Path:

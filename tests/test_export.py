@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import tiny_preset
+from conftest import one_line_refusal, tiny_preset
 
 import drone_nav.export as export_mod
 from drone_nav.export import ExportError, cli, export
@@ -65,12 +65,7 @@ def test_export_reports_the_parity_it_measured(checkpoint: Path, tmp_path: Path)
 
 
 def _refused(capsys: pytest.CaptureFixture[str], *argv: str) -> str:
-    with pytest.raises(SystemExit) as exc:
-        cli(list(argv))
-    assert exc.value.code == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and err.startswith("drone_nav.export: error: "), err
-    return err
+    return one_line_refusal(capsys, lambda: cli(list(argv)), "drone_nav.export")
 
 
 def test_bad_input_is_one_line_and_writes_nothing(checkpoint: Path, tmp_path: Path,

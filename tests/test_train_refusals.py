@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from conftest import tiny_preset
+from conftest import one_line_refusal, tiny_preset
 
 from drone_nav.rl.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from drone_nav.train import cli, main
@@ -24,12 +24,7 @@ def tiny(tmp_path: Path) -> Path:
 def _cli(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], *argv: str) -> str:
     """Run the console entry point; returns its one-line stderr (and checks the exit status is 2)."""
     monkeypatch.setattr(sys, "argv", ["drone-nav-train", *argv])
-    with pytest.raises(SystemExit) as exc:
-        cli()
-    assert exc.value.code == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and err.startswith("drone_nav.train: error: "), err
-    return err
+    return one_line_refusal(capsys, cli, "drone_nav.train")
 
 
 def test_existing_run_dir_is_refused_and_left_untouched(tiny: Path, tmp_path: Path,
