@@ -88,7 +88,7 @@ class EvalArgs:
     """Also (or only) fly a classical pilot: pid = planner + PID tracker (the paper's baseline), expert = the
     privileged map-aware cost-to-go expert (the DAgger teacher)."""
     baseline_speed: float | None = None
-    """Baseline cruise speed limit, m/s, up to the command limit (default: pid 3, expert 8)."""
+    """Baseline cruise speed limit, m/s, up to the command limit (default: pid 3, expert 10)."""
     layout: Path | None = None
     """World file (.txt/.csv plain map, or .json)."""
     style: str | None = None

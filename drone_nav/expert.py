@@ -1,5 +1,9 @@
 """A privileged expert pilot: it knows the whole static map and descends its cost-to-go field.
 
+Two laws (:class:`~drone_nav.config.expert.ExpertConfig` ``law``): ``"track"`` plans one smoothed path per
+episode from the field, with a speed profile, and tracks it (planning again when the drone strays);
+``"trace"`` re-traces a short descent path every step and flies as fast as its turns allow.
+
 It is the teacher of :mod:`drone_nav.rl.imitation` (DAgger), and an upper reference in evaluation
 (``python -m drone_nav.eval --baseline expert``). Unlike :class:`~drone_nav.baseline.BaselinePilot`,
 which tracks one path planned from the start, it gives a sensible command from *any* state: that is
@@ -14,10 +18,22 @@ sweeps around the time the drone gets there. All environments are handled at onc
 from __future__ import annotations
 
 import numpy as np
+from scipy import ndimage
 
 from drone_nav.config.expert import ExpertConfig
 from drone_nav.world.layout import World
-from drone_nav.world.solvable import cost_to_go
+from drone_nav.world.solvable import cost_to_go, occupancy_grid
+
+
+class _Paths:
+    """The track law's planned paths of N environments, padded to ``m`` points each."""
+
+    def __init__(self, n: int, m: int) -> None:
+        self.pts = np.zeros((n, m, 2))  # m
+        self.tangent = np.zeros((n, m, 2))  # unit
+        self.speed = np.zeros((n, m))  # m/s, the speed profile
+        self.count = np.zeros(n, dtype=np.int64)  # points in use (0: plan at the next step)
+        self.near = np.zeros(n, dtype=np.int64)  # index of the drone's nearest point at the last step
 
 
 class ExpertPilot:
@@ -29,17 +45,20 @@ class ExpertPilot:
         self.cfg = ExpertConfig() if cfg is None else cfg
         self.fields: np.ndarray | None = None  # (N, 2, ny, nx) m: with the margin, without it
         self.origin: np.ndarray | None = None  # (N, 2) m, lower-left corner of cell [0, 0]
-        self._cache: dict[int, tuple[World, np.ndarray, np.ndarray]] = {}
+        self._cache: dict[int, tuple[World, np.ndarray, np.ndarray, np.ndarray]] = {}
+        self.clear: np.ndarray | None = None  # (N, ny, nx) m beyond the footprint to the nearest obstacle
+        self.goal_xy: np.ndarray | None = None  # (N, 2) m
+        self._path: _Paths | None = None  # the "track" law's planned paths
         self._cache_size = cache_size
         a = 2.0 * np.pi * np.arange(self.cfg.n_dirs) / self.cfg.n_dirs
         self._dirs = np.stack([np.cos(a), np.sin(a)], axis=1)  # (K, 2)
         self._frac = np.array([0.25, 0.5, 0.75, 1.0])
 
     # ------------------------------------------------------------------------------------------ fields
-    def _world_fields(self, world: World) -> tuple[np.ndarray, np.ndarray]:
+    def _world_fields(self, world: World) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         hit = self._cache.get(id(world))
         if hit is not None and hit[0] is world:
-            return hit[1], hit[2]
+            return hit[1], hit[2], hit[3]
         c = self.cfg
         if c.soft_margin > 0:  # one field over the footprint's free space, weighted near the obstacles
             main, grid = cost_to_go(world, c.drone_radius, c.resolution, c.soft_margin, c.soft_weight)
@@ -47,10 +66,12 @@ class ExpertPilot:
             main, grid = cost_to_go(world, c.drone_radius + c.margin, c.resolution)
         tight, _ = cost_to_go(world, c.drone_radius, c.resolution)
         both = np.stack([main, tight]).astype(np.float32)
+        free = ~occupancy_grid(world, c.drone_radius, c.resolution).blocked
+        clear = (ndimage.distance_transform_edt(free) * c.resolution).astype(np.float32)
         if len(self._cache) >= self._cache_size:
             self._cache.pop(next(iter(self._cache)))
-        self._cache[id(world)] = (world, both, grid.origin)
-        return both, grid.origin
+        self._cache[id(world)] = (world, both, grid.origin, clear)
+        return both, grid.origin, clear
 
     def reset(self, core: object, ids: np.ndarray) -> None:
         """Build (or fetch) the fields of environments ``ids``' current worlds."""
@@ -60,18 +81,27 @@ class ExpertPilot:
         if ids.size == 0:
             return
         new = {int(i): self._world_fields(worlds[i]) for i in ids}
-        shape = np.max([f.shape for f, _ in new.values()], axis=0)  # (2, ny, nx)
+        shape = np.max([f.shape for f, _, _ in new.values()], axis=0)  # (2, ny, nx)
         if self.fields is None or self.fields.shape[0] != n:
             self.fields = np.full((n, *shape), np.inf, dtype=np.float32)
+            self.clear = np.zeros((n, *shape[1:]), dtype=np.float32)
             self.origin = np.zeros((n, 2))
+            self.goal_xy = np.zeros((n, 2))
+            self._path = _Paths(n, self.cfg.path_points)
         elif np.any(self.fields.shape[1:] < shape):  # a larger world: pad every field to the new size
-            old = self.fields
+            old, old_clear = self.fields, self.clear
             self.fields = np.full((n, *np.maximum(shape, old.shape[1:])), np.inf, dtype=np.float32)
             self.fields[:, :, :old.shape[2], :old.shape[3]] = old
-        for i, (f, origin) in new.items():
+            self.clear = np.zeros((n, *self.fields.shape[2:]), dtype=np.float32)
+            self.clear[:, :old_clear.shape[1], :old_clear.shape[2]] = old_clear  # type: ignore[union-attr]
+        for i, (f, origin, clear) in new.items():
             self.fields[i] = np.inf
             self.fields[i, :, :f.shape[1], :f.shape[2]] = f
+            self.clear[i] = 0.0  # type: ignore[index]
+            self.clear[i, :clear.shape[0], :clear.shape[1]] = clear  # type: ignore[index]
             self.origin[i] = origin  # type: ignore[index]
+            self.goal_xy[i] = worlds[i].goal[:2]  # type: ignore[index]
+        self._path.count[ids] = 0  # type: ignore[union-attr]  # the track law plans at the first step
 
     def _lookup(self, which: int, env: np.ndarray, pts: np.ndarray) -> np.ndarray:
         """Field ``which`` (0: with the margin, 1: without) of environments ``env`` (M,) at points
@@ -84,6 +114,19 @@ class ExpertPilot:
         envb = np.broadcast_to(env[:, None], ix.shape)
         out = np.full(ix.shape, np.inf, dtype=np.float32)
         out[inside] = f[envb[inside], which, iy[inside], ix[inside]]
+        return out
+
+    def _clearance(self, env: np.ndarray, pts: np.ndarray) -> np.ndarray:
+        """Clearance (m beyond the footprint; 0 inside it or outside the grid) of environments ``env`` (M,)
+        at points ``pts`` (M, P, 2) m."""
+        clear, origin = self.clear, self.origin
+        assert clear is not None and origin is not None
+        cell = np.floor((pts - origin[env][:, None, :]) / self.cfg.resolution).astype(np.int64)
+        ix, iy = cell[..., 0], cell[..., 1]
+        inside = (ix >= 0) & (ix < clear.shape[2]) & (iy >= 0) & (iy < clear.shape[1])
+        envb = np.broadcast_to(env[:, None], ix.shape)
+        out = np.zeros(ix.shape, dtype=np.float32)
+        out[inside] = clear[envb[inside], iy[inside], ix[inside]]
         return out
 
     # ------------------------------------------------------------------------------------------ commands
@@ -205,6 +248,127 @@ class ExpertPilot:
         moving = np.any(dirs != 0.0, axis=(1, 2))
         return np.where(moving[:, None], u * speed[:, None], 0.0)
 
+    # ------------------------------------------------------------------------------------------ track law
+    def _descend_static(self, env: np.ndarray, pts: np.ndarray) -> np.ndarray:
+        """Best heading (M, 2) from points ``pts`` (M, 2) of environments ``env`` (M,) over the static map (the
+        rule of :meth:`_descend` without movers); zero where nothing is free."""
+        c = self.cfg
+        m = len(pts)
+        heading = np.zeros((m, 2))
+        todo = np.ones(m, dtype=bool)
+        seg = pts[:, None, None, :] + (c.step * self._frac[None, None, :, None]) * self._dirs[None, :, None, :]
+        for which in (0, 1):
+            if not todo.any():
+                break
+            e = np.nonzero(todo)[0]
+            vals = self._lookup(which, env[e], seg[e].reshape(len(e), -1, 2))
+            vals = vals.reshape(len(e), c.n_dirs, len(self._frac))
+            score = np.where(np.isfinite(vals).all(axis=2), vals[..., -1], np.inf)
+            ok = np.isfinite(score).any(axis=1)
+            heading[e[ok]] = self._dirs[np.argmin(score[ok], axis=1)]
+            todo[e[ok]] = False
+        return heading
+
+    def _plan(self, env: np.ndarray, start: np.ndarray, speed0: np.ndarray) -> None:
+        """Plan the paths of environments ``env`` (M,) from ``start`` (M, 2) m, flown at ``speed0`` (M,) m/s now."""
+        c = self.cfg
+        paths = self._path
+        assert paths is not None and self.goal_xy is not None
+        m, n_pts = len(env), c.path_points
+        # 1. The descent path, `step` m at a time, until within step / 2 of the goal point (it stays there); enough
+        # steps for n_pts points of path_step m.
+        n_raw = int(np.ceil(n_pts * c.path_step / c.step)) + 1
+        raw = np.empty((m, n_raw + 1, 2))
+        raw[:, 0] = start
+        goal = self.goal_xy[env]
+        for j in range(n_raw):
+            heading = self._descend_static(env, raw[:, j])
+            there = np.linalg.norm(raw[:, j] - goal, axis=1) <= 0.5 * c.step
+            raw[:, j + 1] = raw[:, j] + np.where(there[:, None], 0.0, c.step * heading)
+        # 2. Resampled every path_step m.
+        arc = np.concatenate([np.zeros((m, 1)), np.cumsum(np.linalg.norm(np.diff(raw, axis=1), axis=-1), axis=1)],
+                             axis=1)
+        length = arc[:, -1]
+        count = np.clip((length / c.path_step).astype(np.int64) + 1, 2, n_pts)
+        at = np.minimum(np.arange(n_pts)[None, :] * c.path_step, length[:, None])
+        pts = np.stack([np.stack([np.interp(at[i], arc[i], raw[i, :, d]) for d in range(2)], axis=-1)
+                        for i in range(m)])
+        # 3. Elastic band: each pass moves every inner point halfway to its neighbours' midpoint (shorter, smoother),
+        # then away from obstacles nearer than band_clearance; a move that would bring the point nearer than
+        # band_floor (or than it already was) is refused. The first and last points stay.
+        floor = np.minimum(self._clearance(env, pts), c.band_floor)[:, 1:-1]
+        fixed = np.arange(n_pts)[None, 1:-1] >= (count[:, None] - 1)
+        ex, ey = np.array([c.resolution, 0.0]), np.array([0.0, c.resolution])
+        for _ in range(c.band_iterations):
+            cand = 0.5 * pts[:, 1:-1] + 0.25 * (pts[:, :-2] + pts[:, 2:])
+            grad = np.stack([self._clearance(env, cand + ex) - self._clearance(env, cand - ex),
+                             self._clearance(env, cand + ey) - self._clearance(env, cand - ey)], -1)
+            norm = np.linalg.norm(grad, axis=-1, keepdims=True)
+            deficit = np.clip(c.band_clearance - self._clearance(env, cand), 0.0, None)[..., None]
+            cand = cand + 0.5 * deficit * np.where(norm > 1e-6, grad / np.maximum(norm, 1e-9), 0.0)
+            ok = (self._clearance(env, cand) >= floor) & ~fixed
+            pts[:, 1:-1] = np.where(ok[..., None], cand, pts[:, 1:-1])
+        # 4. Tangents, curvature (turn between the chords `curvature_window` points either side, smoothed), and the
+        # speed profile: v <= sqrt(a_lat / curvature), speeding up at a_acc from the present speed, slowing at decel.
+        w, idx = c.curvature_window, np.arange(n_pts)
+        ahead, behind = pts[:, np.minimum(idx + w, n_pts - 1)], pts[:, np.maximum(idx - w, 0)]
+        chord = ahead - behind
+        norm = np.linalg.norm(chord, axis=-1, keepdims=True)
+        tangent = np.where(norm > 1e-9, chord / np.maximum(norm, 1e-9), 0.0)
+        t1, t2 = pts - behind, ahead - pts
+        turn = np.abs(np.arctan2(t1[..., 0] * t2[..., 1] - t1[..., 1] * t2[..., 0], np.einsum("nmk,nmk->nm", t1, t2)))
+        span = 0.5 * (np.linalg.norm(t1, axis=-1) + np.linalg.norm(t2, axis=-1))
+        curv = np.where((span > 1e-6) & (idx[None] < count[:, None] - 1), turn / np.maximum(span, 1e-6), 0.0)
+        if c.curvature_smooth > 0:
+            kernel = np.ones(2 * c.curvature_smooth + 1) / (2 * c.curvature_smooth + 1)
+            curv = np.stack([np.convolve(k, kernel, mode="same") for k in curv])
+        v = np.minimum(np.sqrt(c.a_lat / np.maximum(curv, 1e-6)), c.speed)
+        gap = np.linalg.norm(np.diff(pts, axis=1), axis=-1)
+        v[:, 0] = np.minimum(v[:, 0], np.maximum(speed0, c.min_speed))
+        for j in range(1, n_pts):
+            v[:, j] = np.minimum(v[:, j], np.sqrt(v[:, j - 1] ** 2 + 2.0 * c.a_acc * gap[:, j - 1]))
+        for j in range(n_pts - 2, -1, -1):
+            v[:, j] = np.minimum(v[:, j], np.sqrt(v[:, j + 1] ** 2 + 2.0 * c.decel * gap[:, j]))
+        paths.pts[env], paths.tangent[env], paths.speed[env] = pts, tangent, np.maximum(v, c.min_speed)
+        paths.count[env], paths.near[env] = count, 0
+
+    def track_velocity(self, pos_xy: np.ndarray, vel_xy: np.ndarray, arrive_speed: float | None = None,
+                       lead: np.ndarray | None = None) -> np.ndarray:
+        """The track law's horizontal velocity command (N, 2) m/s from positions (N, 2) m and velocities (N, 2) m/s
+        (and command delays (N,) s to lead by): plans where there is no path yet, or the drone is more than
+        ``replan_error`` from its path, or at its path's end short of the goal; then the profile's speed along the
+        tangent ``lead_time`` (+ delay) s of flight ahead of the nearest path point, plus ``k_cross`` x the
+        cross-track error back towards the path."""
+        c = self.cfg
+        paths = self._path
+        assert paths is not None and self.goal_xy is not None
+        n = len(pos_xy)
+        env = np.arange(n)
+        speed_now = np.linalg.norm(vel_xy, axis=1)
+        last = np.maximum(paths.count - 1, 0)
+        window = np.minimum(np.clip(paths.near[:, None] + np.arange(-5, 60)[None, :], 0, None), last[:, None])
+        dist = np.linalg.norm(paths.pts[env[:, None], window] - pos_xy[:, None], axis=-1)
+        near = window[env, np.argmin(dist, axis=1)]
+        off = np.linalg.norm(pos_xy - paths.pts[env, near], axis=1)
+        short = (near >= last) & (np.linalg.norm(pos_xy - self.goal_xy, axis=1) > c.step)
+        replan = (paths.count == 0) | (off > c.replan_error) | short
+        if replan.any():
+            ids = env[replan]
+            self._plan(ids, pos_xy[ids], speed_now[ids])
+            near = np.where(replan, 0, near)
+            last = np.maximum(paths.count - 1, 0)
+        paths.near = near
+        ahead = c.lead_time if lead is None else c.lead_time + lead
+        k = np.minimum(near + np.round(ahead * speed_now / c.path_step).astype(np.int64), last)
+        tangent = paths.tangent[env, k]
+        normal = np.stack([-paths.tangent[env, near, 1], paths.tangent[env, near, 0]], axis=1)
+        cross = np.einsum("nk,nk->n", pos_xy - paths.pts[env, near], normal)
+        speed = paths.speed[env, k]
+        if arrive_speed is not None:  # stop at the goal, as the trace law does
+            left = np.maximum(np.linalg.norm(self.goal_xy - pos_xy, axis=1) - ahead * speed_now, 0.0)
+            speed = np.minimum(speed, np.sqrt(arrive_speed**2 + 2.0 * c.brake * left))
+        return speed[:, None] * tangent - c.k_cross * cross[:, None] * normal
+
     def __call__(self, core: object, obs: np.ndarray) -> np.ndarray:
         """Actions (N, 2) in [-1, 1] for :func:`drone_nav.flights.fly`."""
         if self.fields is None:
@@ -217,6 +381,9 @@ class ExpertPilot:
         lead = None
         if self.cfg.lead_latency and perturb is not None and np.any(perturb.k_act > 0):
             lead = perturb.k_act * perturb.dt  # (N,) s: each environment's command delay
-        v = self.velocity(pos, core.sim.vel[:, :2], core.goal[:, :2], env_cfg.arrive_speed,  # type: ignore[attr-defined]
-                          movers if aware else None, lead)
+        if self.cfg.law == "track" and not aware:
+            v = self.track_velocity(pos, core.sim.vel[:, :2], env_cfg.arrive_speed, lead)  # type: ignore[attr-defined]
+        else:
+            v = self.velocity(pos, core.sim.vel[:, :2], core.goal[:, :2],  # type: ignore[attr-defined]
+                              env_cfg.arrive_speed, movers if aware else None, lead)
         return np.clip(v / env_cfg.max_command_speed, -1.0, 1.0)

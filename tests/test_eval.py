@@ -259,8 +259,8 @@ def test_plot_labels_each_pilot_by_what_it_is(checkpoint: Path, tmp_path: Path, 
         return [[t.get_text() for t in ax.get_legend().get_texts()] for ax in figures.pop().axes]
 
     trajectories, speeds = legends("--checkpoint", str(checkpoint), "--baseline", "expert")
-    assert {"PPO policy", "map-aware expert 8 m/s"} <= set(trajectories) and "baseline" not in trajectories
-    assert {"PPO policy speed", "map-aware expert 8 m/s command"} <= set(speeds)
+    assert {"PPO policy", "map-aware expert 10 m/s"} <= set(trajectories) and "baseline" not in trajectories
+    assert {"PPO policy speed", "map-aware expert 10 m/s command"} <= set(speeds)
     trajectories, _ = legends("--baseline", "pid", "--baseline-speed", "2.5")
     assert "PID baseline 2.5 m/s" in trajectories and "policy" not in " ".join(trajectories)
     assert "baseline: PID baseline 2.5 m/s" in capsys.readouterr().out  # the table says it too

@@ -93,8 +93,9 @@ def test_soft_margin_expert_threads_a_narrow_gap_that_the_hard_margin_grazes() -
     from drone_nav.world import load_world
 
     world = load_world(Path(__file__).parents[1] / "eval" / "suites" / "heldout" / "corridor-15-900001.json")
-    hard = fly(NavCore(world, 10, seed=0), ExpertPilot(ExpertConfig(a_lat=6.0, soft_margin=0.0)))
-    soft = fly(NavCore(world, 10, seed=0), ExpertPilot(ExpertConfig(a_lat=6.0, soft_margin=0.6)))
+    trace = {"law": "trace", "speed": 8.0}
+    hard = fly(NavCore(world, 10, seed=0), ExpertPilot(ExpertConfig(a_lat=6.0, soft_margin=0.0, **trace)))
+    soft = fly(NavCore(world, 10, seed=0), ExpertPilot(ExpertConfig(a_lat=6.0, soft_margin=0.6, **trace)))
     assert np.sum(hard.outcome == task.COLLISION) >= 2
     assert np.all(soft.outcome == task.ARRIVED)
 
@@ -114,8 +115,10 @@ def test_expert_dodges_a_mover_coming_head_on() -> None:
     assert gap.min() > 0.0
 
 
-def test_expert_leads_by_each_environments_command_delay() -> None:
-    """Under action latency the expert traces from where the drone will be when its command lands."""
+@pytest.mark.parametrize(("law", "lead_field"), [("trace", "predict"), ("track", "lead_time")])
+def test_expert_leads_by_each_environments_command_delay(law: str, lead_field: str) -> None:
+    """Under action latency the expert looks as much further ahead as each environment's command is delayed
+    (trace law: it traces from there; track law: it takes the path's tangent and speed from there)."""
     from drone_nav.config.env import RandomizationConfig
 
     world = generate(WorldConfig(style="random", count=25), np.random.default_rng(4))
@@ -126,15 +129,16 @@ def test_expert_leads_by_each_environments_command_delay() -> None:
         obs, *_ = core.step(np.full((16, 2), 0.3))
     delay = core.perturb.k_act * core.perturb.dt
     assert len(set(delay.tolist())) > 1
-    leading = ExpertPilot()
+    leading = ExpertPilot(ExpertConfig(law=law))
     leading.reset(core, np.arange(16))
     got = leading(core, obs)
     for d in sorted(set(delay.tolist())):  # the same as a blind expert told to look that much further ahead
-        fixed = ExpertPilot(ExpertConfig(predict=leading.cfg.predict + d, lead_latency=False))
+        cfg = ExpertConfig(law=law, lead_latency=False, **{lead_field: getattr(leading.cfg, lead_field) + d})
+        fixed = ExpertPilot(cfg)
         fixed.reset(core, np.arange(16))
         rows = delay == d
         np.testing.assert_allclose(got[rows], fixed(core, obs)[rows], atol=1e-9)
-    blind = ExpertPilot(ExpertConfig(lead_latency=False))
+    blind = ExpertPilot(ExpertConfig(law=law, lead_latency=False))
     blind.reset(core, np.arange(16))
     assert not np.allclose(got[delay > 0], blind(core, obs)[delay > 0])
 
@@ -168,7 +172,9 @@ def test_expert_refuses_to_fly_before_reset() -> None:
 
 
 @pytest.mark.parametrize(("cls", "field", "value"), [(ExpertConfig, "speed", -1.0), (ExpertConfig, "n_dirs", 0),
-                                                     (ExpertConfig, "min_speed", 9.0),
+                                                     (ExpertConfig, "min_speed", 11.0),
+                                                     (ExpertConfig, "law", "fast"), (ExpertConfig, "decel", 0.0),
+                                                     (ExpertConfig, "path_points", 0),
                                                      (ImitationConfig, "beta_decay", 1.5),
                                                      (ImitationConfig, "critic_warmup", -1)])
 def test_configs_reject_bad_values(cls: type, field: str, value: object) -> None:
@@ -222,7 +228,8 @@ def test_dagger_teaches_a_policy_that_flies_unseen_worlds() -> None:
     untrained = success(PolicyPilot(actor, loc, scale, env_cfg, ppo_cfg))
     icfg = ImitationConfig(iterations=10, steps_per_iteration=200, beta_decay=0.6, fit_steps=150, minibatch_size=1024,
                            eval_every=0)
-    log = dagger(source, env_cfg, ppo_cfg, icfg, ExpertConfig(speed=5.0), actor, stats, progress=False)
+    # the teacher this test was measured with (the trace law; the track law's students are not measured here)
+    log = dagger(source, env_cfg, ppo_cfg, icfg, ExpertConfig(speed=5.0, law="trace"), actor, stats, progress=False)
     assert len(log.rounds) == 10 and log.rounds[-1]["frames"] == 10 * 200 * 16
     assert log.rounds[-1]["loss"] < 0.02  # mean squared action error: RMS < 1.4 m/s per axis
     loc, scale = stats.loc_scale()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 from drone_nav.config import base
 
@@ -10,6 +11,15 @@ from drone_nav.config import base
 @dataclass(frozen=True)
 class ExpertConfig:
     """A pilot that knows the whole (static) map: it descends a cost-to-go field towards the goal.
+
+    Two laws (``law``). ``"track"`` (the default, issue 13): at the first step of an episode it traces the
+    descent path from the drone to the goal, smooths it into an elastic band that keeps ``band_clearance``
+    from the obstacles where there is room, gives it a speed profile (turns at ``a_lat``, speeding up at
+    ``a_acc``, slowing before turns at ``decel``, capped at ``speed``) and tracks it: velocity command = the
+    profile's speed along the path's tangent ``lead_time`` s ahead, plus ``k_cross`` x the cross-track error
+    back towards the path; it plans again from where the drone is when it strays more than
+    ``replan_error`` from the path. With moving cylinders in view it flies the ``"trace"`` law instead.
+    ``"trace"`` (the law before issue 13's speed pass; presets measured with it pin it):
 
     The field is the 8-connected grid distance to the goal (m) around the obstacles inflated by the
     footprint, weighted within ``soft_margin`` of them (or, with ``soft_margin`` = 0, around obstacles
@@ -19,8 +29,13 @@ class ExpertConfig:
     point on it and flies as fast as the turns of that path allow (see ``a_lat``), capped at ``speed``.
     """
 
-    speed: float = 8.0
-    """Cruise speed cap, m/s (the task's Max_speed, EnvConfig.speed_limit)."""
+    law: Literal["track", "trace"] = "track"
+    """``"track"``: plan one smoothed path with a speed profile and track it; ``"trace"``: re-trace the descent
+    path every step and fly as fast as its turns allow (see above). Held-out suite, 20 episodes per world,
+    agile envelope: trace (a_lat 5, speed 8) 100 %, 2.34 x the acceleration-aware bound; track 99.9 %, 1.72 x
+    (docs/eval.md)."""
+    speed: float = 10.0
+    """Cruise speed cap, m/s (the task's Max_speed, EnvConfig.speed_limit; 8 before issue 13's speed pass)."""
     min_speed: float = 1.0
     """Speed floor, m/s (so it never stalls)."""
     a_lat: float = 5.0
@@ -67,10 +82,47 @@ class ExpertConfig:
     t + ``mover_window`` s, s (0: ignore movers, as the static map does)."""
     mover_margin: float = 0.3
     """Clearance kept from that strip beyond the footprint, m."""
+    # ------------------------------------------------------------------ the "track" law
+    a_acc: float = 8.5
+    """Track: acceleration of the speed profile along the path, m/s^2 (the envelope's max_acc_xy is 9.28)."""
+    decel: float = 5.0
+    """Track: deceleration of the speed profile before a turn, m/s^2 (6: 84 % on the held-out suite)."""
+    path_step: float = 0.2
+    """Track: spacing of the planned path's points, m."""
+    path_points: int = 200
+    """Track: points of a planned path (path_points x path_step m; it plans again at the end if short)."""
+    band_iterations: int = 60
+    """Track: elastic-band passes over the traced path (each: every point halfway towards its neighbours'
+    midpoint, then pushed away from obstacles closer than ``band_clearance``)."""
+    band_clearance: float = 0.5
+    """Track: clearance beyond the footprint the band pushes towards, m (0.4: 99.7 %, 1.66 x; 0.5: 100 %,
+    1.71 x; held-out, 10 episodes per world)."""
+    band_floor: float = 0.15
+    """Track: no band move takes a point closer than this to an obstacle (beyond the footprint) unless the
+    traced path already was, m."""
+    curvature_window: int = 5
+    """Track: the curvature at a point is the turn between the chords to the points this many before and
+    after it, over their mean length (points)."""
+    curvature_smooth: int = 3
+    """Track: half-width of the running mean over the curvature (points; the traced path's 32 headings make
+    it jagged)."""
+    lead_time: float = 0.4
+    """Track: the command takes the path's tangent and profile speed this many seconds of flight ahead of
+    the drone's nearest path point, s (0.3: 98.3 %; 0.5: 61 %: it cuts corners)."""
+    k_cross: float = 2.0
+    """Track: velocity towards the path per metre of cross-track error, 1/s."""
+    replan_error: float = 1.0
+    """Track: plan again from the drone when it is this far from its path, m."""
 
     def __post_init__(self) -> None:
         base.positive(self, "speed", "min_speed", "a_lat", "brake", "drone_radius", "resolution", "step",
-                      "carrot_time")
+                      "carrot_time", "a_acc", "decel", "path_step", "lead_time", "replan_error")
+        base.non_negative(self, "band_clearance", "band_floor", "k_cross")
+        base.positive_int(self, "path_points", "curvature_window")
+        if self.band_iterations < 0 or self.curvature_smooth < 0:
+            field = "band_iterations" if self.band_iterations < 0 else "curvature_smooth"
+            raise base.ConfigError(self, field, f"must be >= 0, got {getattr(self, field)}")
+        base.one_of(self, "law", ("track", "trace"))
         base.non_negative(self, "margin", "predict", "mover_window", "mover_margin", "soft_margin", "soft_weight")
         base.positive_int(self, "n_dirs", "trace_steps")
         if self.min_speed > self.speed:
