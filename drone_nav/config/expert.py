@@ -33,7 +33,10 @@ class ExpertConfig:
     """``"track"``: plan one smoothed path with a speed profile and track it; ``"trace"``: re-trace the descent
     path every step and fly as fast as its turns allow (see above). Held-out suite, 20 episodes per world,
     agile envelope: trace (a_lat 5, speed 8) 100 %, 2.34 x the acceleration-aware bound; track 99.9 %, 1.72 x
-    (docs/eval.md)."""
+    (docs/eval.md). As a DAgger teacher the trace law is the measured one (every generalist preset pins it):
+    in a 10-round, 32 k-frame DAgger run (tests/test_expert.py's setup, 64 held-out episodes) a track-law
+    teacher gave a 22 % student against 42 % (fit loss 0.0076 against 0.0033: its command depends on the
+    episode's planned path, which the student does not see)."""
     speed: float = 10.0
     """Cruise speed cap, m/s (the task's Max_speed, EnvConfig.speed_limit; 8 before issue 13's speed pass)."""
     min_speed: float = 1.0
