@@ -78,18 +78,21 @@ def test_track_speed_profile_obeys_its_limits() -> None:
 
 
 def test_track_steers_back_to_its_path_and_replans_when_far_off() -> None:
-    """Half a metre off its path the command points back towards it; two metres off, the expert plans a new
-    path from where the drone is."""
+    """A fifth of a metre off its path the command points back towards it; two metres off, the expert plans a
+    new path from where the drone is."""
     expert, _, path = _planned("random-25-900001", ExpertConfig())
     paths = expert._path
     assert paths is not None
     j = 20
     normal = np.array([-paths.tangent[0, j, 1], paths.tangent[0, j, 0]])
     paths.near[0] = j
+    vel = 3.0 * paths.tangent[0, j][None]
+    on = expert.track_velocity(path[j][None], vel)[0]
     for side in (1.0, -1.0):
-        off = path[j] + side * 0.5 * normal
-        cmd = expert.track_velocity(off[None], 3.0 * paths.tangent[0, j][None])
-        assert side * float(cmd[0] @ normal) < -0.5  # k_cross 2/s x 0.5 m = 1 m/s back towards the path
+        paths.near[0] = j
+        off = path[j] + side * 0.2 * normal
+        cmd = expert.track_velocity(off[None], vel)[0]
+        assert side * float((cmd - on) @ normal) < -0.3  # k_cross 2/s x 0.2 m = 0.4 m/s back towards the path
         np.testing.assert_allclose(paths.pts[0, :len(path)], path)  # no new plan
     far = path[j] + 2.0 * normal
     expert.track_velocity(far[None], np.zeros((1, 2)))

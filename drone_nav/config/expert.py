@@ -33,10 +33,7 @@ class ExpertConfig:
     """``"track"``: plan one smoothed path with a speed profile and track it; ``"trace"``: re-trace the descent
     path every step and fly as fast as its turns allow (see above). Held-out suite, 20 episodes per world,
     agile envelope: trace (a_lat 5, speed 8) 100 %, 2.34 x the acceleration-aware bound; track 99.9 %, 1.72 x
-    (docs/eval.md). As a DAgger teacher the trace law is the measured one (every generalist preset pins it):
-    in a 10-round, 32 k-frame DAgger run (tests/test_expert.py's setup, 64 held-out episodes) a track-law
-    teacher gave a 22 % student against 42 % (fit loss 0.0076 against 0.0033: its command depends on the
-    episode's planned path, which the student does not see)."""
+    (docs/eval.md). As a DAgger teacher see ``replan_error``."""
     speed: float = 10.0
     """Cruise speed cap, m/s (the task's Max_speed, EnvConfig.speed_limit; 8 before issue 13's speed pass)."""
     min_speed: float = 1.0
@@ -114,8 +111,11 @@ class ExpertConfig:
     the drone's nearest path point, s (0.3: 98.3 %; 0.5: 61 %: it cuts corners)."""
     k_cross: float = 2.0
     """Track: velocity towards the path per metre of cross-track error, 1/s."""
-    replan_error: float = 1.0
-    """Track: plan again from the drone when it is this far from its path, m."""
+    replan_error: float = 0.3
+    """Track: plan again from the drone when it is this far from its path, m. As a pilot 0.3 and 1.0 fly the
+    same (held-out: 99.9 %, 1.73 x and 1.72 x; replanning every step: 100 %, 1.74 x over 5 episodes per
+    world); as a DAgger teacher 0.3 taught a 44 % student where 1.0 taught 22 % (the trace law: 42 %) in
+    tests/test_expert.py's small setup: the nearer the label is to a function of the state, the better."""
 
     def __post_init__(self) -> None:
         base.positive(self, "speed", "min_speed", "a_lat", "brake", "drone_radius", "resolution", "step",
