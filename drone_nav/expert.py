@@ -25,6 +25,19 @@ from drone_nav.world.layout import World
 from drone_nav.world.solvable import cost_to_go, occupancy_grid
 
 
+def _sample(grids: np.ndarray, origin: np.ndarray, resolution: float, env: np.ndarray, pts: np.ndarray,
+            outside: float) -> np.ndarray:
+    """Cell values of ``grids`` (N, ny, nx) (lower-left corners ``origin`` (N, 2) m, cells ``resolution`` m) of
+    environments ``env`` (M,) at points ``pts`` (M, P, 2) m; ``outside`` beyond the grid."""
+    cell = np.floor((pts - origin[env][:, None, :]) / resolution).astype(np.int64)
+    ix, iy = cell[..., 0], cell[..., 1]
+    inside = (ix >= 0) & (ix < grids.shape[2]) & (iy >= 0) & (iy < grids.shape[1])
+    envb = np.broadcast_to(env[:, None], ix.shape)
+    out = np.full(ix.shape, outside, dtype=np.float32)
+    out[inside] = grids[envb[inside], iy[inside], ix[inside]]
+    return out
+
+
 class _Paths:
     """The track law's planned paths of N environments, padded to ``m`` points each."""
 
@@ -106,28 +119,14 @@ class ExpertPilot:
     def _lookup(self, which: int, env: np.ndarray, pts: np.ndarray) -> np.ndarray:
         """Field ``which`` (0: with the margin, 1: without) of environments ``env`` (M,) at points
         ``pts`` (M, P, 2) m; ``inf`` outside the grid."""
-        f, origin = self.fields, self.origin
-        assert f is not None and origin is not None
-        cell = np.floor((pts - origin[env][:, None, :]) / self.cfg.resolution).astype(np.int64)
-        ix, iy = cell[..., 0], cell[..., 1]
-        inside = (ix >= 0) & (ix < f.shape[3]) & (iy >= 0) & (iy < f.shape[2])
-        envb = np.broadcast_to(env[:, None], ix.shape)
-        out = np.full(ix.shape, np.inf, dtype=np.float32)
-        out[inside] = f[envb[inside], which, iy[inside], ix[inside]]
-        return out
+        assert self.fields is not None and self.origin is not None
+        return _sample(self.fields[:, which], self.origin, self.cfg.resolution, env, pts, np.inf)
 
     def _clearance(self, env: np.ndarray, pts: np.ndarray) -> np.ndarray:
         """Clearance (m beyond the footprint; 0 inside it or outside the grid) of environments ``env`` (M,)
         at points ``pts`` (M, P, 2) m."""
-        clear, origin = self.clear, self.origin
-        assert clear is not None and origin is not None
-        cell = np.floor((pts - origin[env][:, None, :]) / self.cfg.resolution).astype(np.int64)
-        ix, iy = cell[..., 0], cell[..., 1]
-        inside = (ix >= 0) & (ix < clear.shape[2]) & (iy >= 0) & (iy < clear.shape[1])
-        envb = np.broadcast_to(env[:, None], ix.shape)
-        out = np.zeros(ix.shape, dtype=np.float32)
-        out[inside] = clear[envb[inside], iy[inside], ix[inside]]
-        return out
+        assert self.clear is not None and self.origin is not None
+        return _sample(self.clear, self.origin, self.cfg.resolution, env, pts, 0.0)
 
     # ------------------------------------------------------------------------------------------ commands
     def _swept(self, env: np.ndarray, pts: np.ndarray, movers: np.ndarray, t: np.ndarray) -> np.ndarray:
