@@ -33,7 +33,9 @@ class ExpertConfig:
     """``"track"``: plan one smoothed path with a speed profile and track it; ``"trace"``: re-trace the descent
     path every step and fly as fast as its turns allow (see above). Held-out suite, 20 episodes per world,
     agile envelope: trace (a_lat 5, speed 8) 100 %, 2.34 x the acceleration-aware bound; track 99.9 %, 1.72 x
-    (docs/eval.md). As a DAgger teacher see ``replan_error``."""
+    (docs/eval.md). As a DAgger teacher the trace law is the better one: ``generalist_agile.toml`` with a
+    track-law teacher (``generalist_agile_track.toml``) reached 46.7 % on the held-out suite at 1.74 x against
+    84.4 % at 2.62 x (train/README.md); the generalist presets pin ``law = "trace"``."""
     speed: float = 10.0
     """Cruise speed cap, m/s (the task's Max_speed, EnvConfig.speed_limit; 8 before issue 13's speed pass)."""
     min_speed: float = 1.0
@@ -86,7 +88,7 @@ class ExpertConfig:
     a_acc: float = 8.5
     """Track: acceleration of the speed profile along the path, m/s^2 (the envelope's max_acc_xy is 9.28)."""
     decel: float = 5.0
-    """Track: deceleration of the speed profile before a turn, m/s^2 (6: 84 % on the held-out suite)."""
+    """Track: deceleration of the speed profile before a turn, m/s^2 (6, with a_lat 6: 84 % on the held-out suite)."""
     path_step: float = 0.2
     """Track: spacing of the planned path's points, m."""
     path_points: int = 200
