@@ -22,7 +22,7 @@ from scipy import ndimage
 
 from drone_nav.config.expert import ExpertConfig
 from drone_nav.world.layout import World
-from drone_nav.world.solvable import cost_to_go, occupancy_grid
+from drone_nav.world.solvable import cost_to_go
 
 
 def _sample(grids: np.ndarray, origin: np.ndarray, resolution: float, env: np.ndarray, pts: np.ndarray,
@@ -77,10 +77,9 @@ class ExpertPilot:
             main, grid = cost_to_go(world, c.drone_radius, c.resolution, c.soft_margin, c.soft_weight)
         else:
             main, grid = cost_to_go(world, c.drone_radius + c.margin, c.resolution)
-        tight, _ = cost_to_go(world, c.drone_radius, c.resolution)
+        tight, footprint = cost_to_go(world, c.drone_radius, c.resolution)
         both = np.stack([main, tight]).astype(np.float32)
-        free = ~occupancy_grid(world, c.drone_radius, c.resolution).blocked
-        clear = (ndimage.distance_transform_edt(free) * c.resolution).astype(np.float32)
+        clear = (ndimage.distance_transform_edt(~footprint.blocked) * c.resolution).astype(np.float32)
         if len(self._cache) >= self._cache_size:
             self._cache.pop(next(iter(self._cache)))
         self._cache[id(world)] = (world, both, grid.origin, clear)
@@ -147,8 +146,10 @@ class ExpertPilot:
         depth = np.where(mv[:, None, :, 4] > 0, reach - dist, -np.inf)
         return depth.max(axis=-1) if depth.shape[-1] else np.full(depth.shape[:2], -np.inf)
 
-    def _descend(self, pts: np.ndarray, movers: np.ndarray | None = None, t: np.ndarray | None = None) -> np.ndarray:
-        """Best heading (N, 2) from one point per environment (N, 2): to the candidate ``step`` m away nearest the goal
+    def _descend(self, pts: np.ndarray, movers: np.ndarray | None = None, t: np.ndarray | None = None,
+                 env: np.ndarray | None = None) -> np.ndarray:
+        """Best heading (M, 2) from one point each (M, 2) of environments ``env`` (M,; default: all, in order):
+        to the candidate ``step`` m away nearest the goal
         by the field and reached along a free segment (margin field first, then the tight one, both clear of
         the movers' strips around the time ``t`` (N,) s the drone gets there, if ``movers`` (N, S, 5) are
         given; then, inside a strip, the free segment that
@@ -156,7 +157,7 @@ class ExpertPilot:
         nothing is free)."""
         c = self.cfg
         m = len(pts)
-        env = np.arange(m)
+        env = np.arange(m) if env is None else env
         heading = np.zeros((m, 2))
         todo = np.ones(m, dtype=bool)
         seg = pts[:, None, None, :] + (c.step * self._frac[None, None, :, None]) * self._dirs[None, :, None, :]
@@ -165,11 +166,11 @@ class ExpertPilot:
         for which, how in passes:
             if not todo.any():
                 break
-            e = env[todo]
+            e = np.nonzero(todo)[0]  # rows of pts; env[e] are their environments
             flat = seg[e].reshape(len(e), -1, 2)
-            vals = self._lookup(which, e, flat)
+            vals = self._lookup(which, env[e], flat)
             if how:
-                depth = self._swept(e, flat, movers, t[e])  # type: ignore[arg-type,index]
+                depth = self._swept(env[e], flat, movers, t[e])  # type: ignore[arg-type,index]
                 if how == "dodge":
                     vals[depth > 0.0] = np.inf
             vals = vals.reshape(len(e), c.n_dirs, len(self._frac))
@@ -181,8 +182,8 @@ class ExpertPilot:
             heading[e[ok]] = self._dirs[np.argmin(score[ok], axis=1)]
             todo[e[ok]] = False
         if todo.any():
-            e = env[todo]
-            vals = self._lookup(1, e, pts[e, None, :] + c.step * self._dirs[None])
+            e = np.nonzero(todo)[0]
+            vals = self._lookup(1, env[e], pts[e, None, :] + c.step * self._dirs[None])
             found = np.isfinite(vals.min(axis=1))
             heading[e[found]] = self._dirs[np.argmin(vals[found], axis=1)]
         return heading
@@ -248,26 +249,6 @@ class ExpertPilot:
         return np.where(moving[:, None], u * speed[:, None], 0.0)
 
     # ------------------------------------------------------------------------------------------ track law
-    def _descend_static(self, env: np.ndarray, pts: np.ndarray) -> np.ndarray:
-        """Best heading (M, 2) from points ``pts`` (M, 2) of environments ``env`` (M,) over the static map (the
-        rule of :meth:`_descend` without movers); zero where nothing is free."""
-        c = self.cfg
-        m = len(pts)
-        heading = np.zeros((m, 2))
-        todo = np.ones(m, dtype=bool)
-        seg = pts[:, None, None, :] + (c.step * self._frac[None, None, :, None]) * self._dirs[None, :, None, :]
-        for which in (0, 1):
-            if not todo.any():
-                break
-            e = np.nonzero(todo)[0]
-            vals = self._lookup(which, env[e], seg[e].reshape(len(e), -1, 2))
-            vals = vals.reshape(len(e), c.n_dirs, len(self._frac))
-            score = np.where(np.isfinite(vals).all(axis=2), vals[..., -1], np.inf)
-            ok = np.isfinite(score).any(axis=1)
-            heading[e[ok]] = self._dirs[np.argmin(score[ok], axis=1)]
-            todo[e[ok]] = False
-        return heading
-
     def _plan(self, env: np.ndarray, start: np.ndarray, speed0: np.ndarray) -> None:
         """Plan the paths of environments ``env`` (M,) from ``start`` (M, 2) m, flown at ``speed0`` (M,) m/s now."""
         c = self.cfg
@@ -281,7 +262,7 @@ class ExpertPilot:
         raw[:, 0] = start
         goal = self.goal_xy[env]
         for j in range(n_raw):
-            heading = self._descend_static(env, raw[:, j])
+            heading = self._descend(raw[:, j], env=env)
             there = np.linalg.norm(raw[:, j] - goal, axis=1) <= 0.5 * c.step
             raw[:, j + 1] = raw[:, j] + np.where(there[:, None], 0.0, c.step * heading)
         # 2. Resampled every path_step m.
