@@ -109,3 +109,32 @@ def test_track_flies_held_out_worlds_faster_than_the_trace_law(name: str) -> Non
     assert np.all(track.outcome == task.ARRIVED), track.outcome.tolist()
     assert np.all(trace.outcome == task.ARRIVED)
     assert track.steps.mean() <= 0.85 * trace.steps.mean()
+
+
+def test_track_replans_only_the_strayed_environments_each_in_its_own_world() -> None:
+    """Two worlds over four drones; two stray and are re-planned together: each new path is the one a pilot of
+    that drone's world alone plans from there, and the others keep theirs."""
+    worlds = [load_world(HELDOUT / f"{n}.json") for n in ("gaps-25-900001", "cluster-25-900001")]
+    core = NavCore(worlds, 4, seed=5)
+    core.reset()
+    assert core.worlds[2] is not core.worlds[3]  # the two re-planned drones fly different worlds
+    expert = ExpertPilot(ExpertConfig())
+    expert.reset(core, np.arange(4))
+    start = core.sim.pos[:, :2].copy()
+    expert.track_velocity(start, np.zeros((4, 2)))
+    paths = expert._path
+    assert paths is not None
+    kept = paths.pts[[0, 1]].copy()
+    moved = start.copy()
+    moved[[2, 3]] += np.array([3.0, 0.5])  # far off their paths, still in free space
+    expert.track_velocity(moved, np.zeros((4, 2)))
+    np.testing.assert_array_equal(paths.pts[[0, 1]], kept)
+    for i in (2, 3):
+        alone = NavCore(core.worlds[i], 1, seed=0)
+        alone.reset()
+        lone = ExpertPilot(ExpertConfig())
+        lone.reset(alone, np.arange(1))
+        lone.track_velocity(moved[i][None], np.zeros((1, 2)))
+        assert lone._path is not None
+        assert paths.count[i] == lone._path.count[0] > 2
+        np.testing.assert_allclose(paths.pts[i], lone._path.pts[0])
