@@ -74,7 +74,7 @@ def sweep_world(world: Path, args: argparse.Namespace) -> dict[str, Any]:
                            "--total-frames", str(args.frames), "--seed", str(args.seed), "--run-dir",
                            str(run_dir), "--no-progress"]))
     ev_json = run_dir / "eval.json"
-    o = _evaluate(run_dir, world, args.episodes, ev_json)
+    o = _evaluate(run_dir, world, args.episodes, ev_json, args.min_time)
     doc = json.loads(ev_json.read_text())
     first = first_solve(run_dir / "metrics.csv", args.target)
     row = {"world": world.stem, "solved": first is not None, "frames": train["frames"],
@@ -83,6 +83,8 @@ def sweep_world(world: Path, args: argparse.Namespace) -> dict[str, Any]:
            "collision": o["collision_rate"], "time_s": o["mean_time_to_goal_s"],
            "accel_bound_s": doc["worlds"][0]["accel_bound_s"], "over_accel": o.get("time_over_accel_bound"),
            "max_speed": o.get("max_speed_mps")}
+    if args.min_time:
+        row.update(min_time_s=doc["worlds"][0]["min_time_s"], over_min_time=o.get("time_over_min_time"))
     for kind in ("pid", "expert") if args.baselines else ():
         b_json = run_dir / f"{kind}.json"
         _run([sys.executable, "-m", "drone_nav.eval", "--checkpoint", str(run_dir / "checkpoints" / "best.pt"),
@@ -101,9 +103,10 @@ def first_solve(metrics: Path, target: float) -> tuple[int, float] | None:
     return None
 
 
-def _evaluate(run_dir: Path, world: Path, episodes: int, out: Path) -> dict[str, Any]:
+def _evaluate(run_dir: Path, world: Path, episodes: int, out: Path, min_time: bool = False) -> dict[str, Any]:
     _run([sys.executable, "-m", "drone_nav.eval", "--checkpoint", str(run_dir / "checkpoints" / "best.pt"),
-          "--layout", str(world), "--episodes", str(episodes), "--json", str(out)])
+          "--layout", str(world), "--episodes", str(episodes), "--json", str(out),
+          *(["--min-time"] if min_time else [])])
     return json.loads(out.read_text())["overall"]
 
 
@@ -113,10 +116,10 @@ def speed_pass(row: dict[str, Any], world: Path, args: argparse.Namespace) -> No
     total = int(row["frames"]) + args.extra_frames
     train = _summary(_run([sys.executable, "-m", "drone_nav.train", "--resume", str(run_dir), "--total-frames",
                            str(total), "--no-progress"]))
-    o = _evaluate(run_dir, world, args.episodes, run_dir / "eval_speed.json")
+    o = _evaluate(run_dir, world, args.episodes, run_dir / "eval_speed.json", args.min_time)
     row.update(speed_frames=train["frames"], speed_train_s=train["time_s"], speed_success=o["success_rate"],
                speed_time_s=o["mean_time_to_goal_s"], speed_over_accel=o.get("time_over_accel_bound"),
-               speed_max_speed=o.get("max_speed_mps"))
+               speed_max_speed=o.get("max_speed_mps"), speed_over_min_time=o.get("time_over_min_time"))
 
 
 def _fmt(x: Any, spec: str) -> str:
@@ -125,14 +128,16 @@ def _fmt(x: Any, spec: str) -> str:
 
 def print_table(rows: list[dict[str, Any]]) -> None:
     head = (f"{'world':<22}{'95 % at':>9}{'(wall s)':>9}{'frames':>10}{'train s':>9}{'success':>9}{'coll':>6}"
-            f"{'time s':>8}{'bound s':>9}{'x bound':>9}{'vmax':>6}{'pid s':>7}{'expert s':>9}")
+            f"{'time s':>8}{'bound s':>9}{'x bound':>9}{'ref s':>7}{'x ref':>7}{'vmax':>6}{'pid s':>7}{'expert s':>9}")
     print(head)
     print("-" * len(head))
     for r in rows:
         print(f"{r['world']:<22}{_fmt(r.get('solved_frames'), 'd'):>9}{_fmt(r.get('solved_s'), '.0f'):>9}"
               f"{r['frames']:>10}{r['train_s']:>9.0f}"
               f"{r['success']:>9.2f}{r['collision']:>6.2f}{_fmt(r['time_s'], '.2f'):>8}"
-              f"{_fmt(r['accel_bound_s'], '.2f'):>9}{_fmt(r['over_accel'], '.2f'):>9}{_fmt(r['max_speed'], '.1f'):>6}"
+              f"{_fmt(r['accel_bound_s'], '.2f'):>9}{_fmt(r['over_accel'], '.2f'):>9}"
+              f"{_fmt(r.get('min_time_s'), '.2f'):>7}{_fmt(r.get('over_min_time'), '.2f'):>7}"
+              f"{_fmt(r['max_speed'], '.1f'):>6}"
               f"{_fmt(r.get('pid_time_s'), '.2f'):>7}{_fmt(r.get('expert_time_s'), '.2f'):>9}")
     if any("speed_frames" in r for r in rows):
         print(f"\n{'world':<22}{'frames':>10}{'success':>9}{'time s':>8}{'x bound':>9}{'vmax':>6}"
@@ -148,8 +153,9 @@ def print_table(rows: list[dict[str, Any]]) -> None:
 
 def print_markdown(rows: list[dict[str, Any]]) -> None:
     """The table as Markdown (docs/figures.md's form); times in s, speeds in m/s."""
-    print("| world | ≥ 95 % after | wall | success | time to goal | × accel bound | max speed | PID | expert |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| world | ≥ 95 % after | wall | success | time to goal | × accel bound | min-time reference | × reference "
+          "| max speed | PID | expert |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         f = r.get("solved_frames")
         solved = "not within the budget" if f is None else f"{f / 1e6:.2f} M frames"
@@ -159,7 +165,8 @@ def print_markdown(rows: list[dict[str, Any]]) -> None:
         expert = ("-" if "expert_success" not in r else
                   f"{100 * r['expert_success']:.0f} % / {_fmt(r['expert_time_s'], '.2f')} s")
         print(f"| {r['world']} | {solved} | {wall} | {100 * r['success']:.0f} % | {_fmt(r['time_s'], '.2f')} s | "
-              f"{_fmt(r['over_accel'], '.2f')} | {_fmt(r['max_speed'], '.1f')} m/s | {pid} | {expert} |")
+              f"{_fmt(r['over_accel'], '.2f')} | {_fmt(r.get('min_time_s'), '.2f')} s | "
+              f"{_fmt(r.get('over_min_time'), '.2f')} | {_fmt(r['max_speed'], '.1f')} m/s | {pid} | {expert} |")
 
 
 def main() -> None:
@@ -177,6 +184,8 @@ def main() -> None:
                     "gives the frames and wall time of the first evaluation at --target")
     ap.add_argument("--seed", type=int, default=0, help="training seed (one run per world)")
     ap.add_argument("--episodes", type=int, default=100, help="evaluation episodes per pilot")
+    ap.add_argument("--min-time", action="store_true", help="also solve each world's minimum-time reference "
+                    "(drone_nav.eval --min-time) and give the time over it")
     ap.add_argument("--no-baselines", dest="baselines", action="store_false", help="skip the pid/expert flights")
     ap.add_argument("--out", type=Path, default=Path("runs/sweep"), help="run directories and sweep.json")
     ap.add_argument("--markdown", action="store_true", help="print the table as Markdown too")

@@ -17,6 +17,7 @@ from drone_nav.config.env import EnvConfig
 from drone_nav.envs.core import NavCore
 from drone_nav.eval import main as eval_main
 from drone_nav.flights import fly, summarize
+from drone_nav.mintime import airframe_jerk, min_time_trajectory
 from drone_nav.rl.checkpoint import CheckpointError
 from drone_nav.rl.policy import PolicyPilot, export_onnx, export_program
 from drone_nav.train import main as train_main
@@ -131,6 +132,22 @@ def test_accel_bound_is_a_true_lower_bound_and_close_to_the_fastest_flight() -> 
     assert np.all(t > 1.3 * length / speed)  # the issue's 1.3 x (length / Max_speed) is out of reach here
 
 
+def test_the_real_drone_does_not_beat_the_jerk_limited_min_time_reference() -> None:
+    """The fastest flight the drone makes across an empty arena (straight at the goal at the speed limit) is
+    no faster than the point-mass reference with the airframe's acceleration and tilt-rate jerk limits, and
+    close to it (the velocity loop's lag)."""
+    empty = default_world().with_cylinders(np.zeros((0, 4)))
+    core = NavCore(empty, 2, env_cfg=EnvConfig())
+    ctrl, speed = core.drone_cfg.controller, core.env_cfg.speed_limit
+    ref = min_time_trajectory(empty, ctrl.max_acc_xy, speed, core.drone_cfg.airframe.footprint_radius,
+                              j_max=airframe_jerk(ctrl.max_acc_xy, ctrl.max_rate_rp))
+    assert ref is not None and ref.converged
+    f = fly(core, _Straight(speed))
+    t = f.steps * f.dt
+    assert np.all(f.outcome == 1)
+    assert np.all(t >= ref.time_s) and np.all(t <= 1.12 * ref.time_s)
+
+
 def test_eval_plain_text_layout(tmp_path: Path) -> None:
     layout = tmp_path / "map.txt"
     layout.write_text("# two posts off the diagonal\n4, 6\n6.5, 4.5, 0.4\n")
@@ -139,6 +156,18 @@ def test_eval_plain_text_layout(tmp_path: Path) -> None:
     assert w["success_rate"] == 1.0 and w["mean_path_length_m"] == pytest.approx(14.14, abs=0.6)
     assert w["time_over_bound"] > w["time_over_accel_bound"] > 1.0
     assert doc["overall"]["time_over_accel_bound"] == pytest.approx(w["time_over_accel_bound"])
+
+
+def test_eval_min_time_reference_lies_between_the_accel_bound_and_the_flight(tmp_path: Path) -> None:
+    layout = tmp_path / "map.txt"
+    layout.write_text("4, 6\n6.5, 4.5, 0.4\n")
+    doc = eval_main(["--baseline", "pid", "--layout", str(layout), "--episodes", "2", "--min-time"])
+    (w,) = doc["worlds"]
+    assert w["accel_bound_s"] <= w["min_time_s"] < w["mean_time_to_goal_s"]
+    assert w["time_over_min_time"] == pytest.approx(w["mean_time_to_goal_s"] / w["min_time_s"])
+    assert doc["overall"]["time_over_min_time"] == pytest.approx(w["time_over_min_time"])
+    plain = eval_main(["--baseline", "pid", "--layout", str(layout), "--episodes", "2"])
+    assert "min_time_s" not in plain["worlds"][0] and "time_over_min_time" not in plain["overall"]
 
 
 def test_corrupt_checkpoint_is_refused(tmp_path: Path) -> None:

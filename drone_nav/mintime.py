@@ -1,0 +1,267 @@
+"""Minimum-time reference: the fastest a point mass can cross a cylinder world (direct transcription).
+
+:func:`drone_nav.analysis.accel_time_bound` is a lower bound that ignores turns: it flies the shortest
+path's *length* in a straight line. Around posts a real flight must also turn, and turning at speed
+needs lateral acceleration from the same tilt budget. :func:`min_time_trajectory` finds the flight time
+of a point mass in the horizontal plane with
+
+* acceleration ``|a| <= a_max`` (the norm, i.e. the tilt budget shared by braking and turning),
+* speed ``|v| <= v_max``,
+* start at rest at the world's start, end anywhere within ``goal_radius`` of the goal (any velocity),
+* the disc of radius ``footprint`` clear of every cylinder and wall,
+
+by direct transcription: ``n`` intervals of equal length ``T / n`` with piecewise-constant acceleration
+(positions and velocities are exact integrals of it), minimise ``T`` with SLSQP (scipy). Obstacle and
+wall constraints hold at every node and interval midpoint; the result is then checked on a dense
+resampling of the same polynomial flight. The solver starts from the shortest collision-free path
+(:func:`drone_nav.world.solvable.smoothed_shortest_path`), so it finds the best flight of that
+path's homotopy class (which side of each post it passes): a *local* optimum, so an achievable time for
+the point mass, not a proof that nothing faster exists. It is the yardstick for "flying at the
+limit": no drone under the same acceleration and speed limits can do much better along that way,
+because the real one must also rotate to tilt (the point mass changes its acceleration instantly).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from drone_nav.world.layout import World
+from drone_nav.world.solvable import smoothed_shortest_path
+
+
+@dataclass(frozen=True)
+class MinTimeResult:
+    """A point-mass minimum-time flight (see the module docstring)."""
+
+    time_s: float
+    """Flight time T to the goal disc, s."""
+    pos: np.ndarray
+    """(n + 1, 2) m, positions at the nodes t_k = k T / n."""
+    vel: np.ndarray
+    """(n + 1, 2) m/s, velocities at the nodes."""
+    acc: np.ndarray
+    """(n, 2) m/s^2, the (constant) acceleration over each interval."""
+    min_clearance_m: float
+    """Least footprint-to-obstacle (or wall) clearance over a dense resampling, m (>= -tol when solved)."""
+    converged: bool
+    """The solver met its tolerance and the dense check found no constraint violated beyond ``tol``."""
+    message: str
+    """The solver's message."""
+
+
+def _integrators(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Matrices M with v = dt M_v a, p_node = p0 + dt^2 M_p a, p_mid = p0 + dt^2 M_m a (one axis).
+
+    Rows: nodes 0..n (velocity and position), midpoints of intervals 0..n-1.
+    """
+    k = np.arange(n + 1)[:, None]
+    i = np.arange(n)[None, :]
+    before = i < k
+    m_v = before.astype(np.float64)
+    m_p = np.where(before, k - i - 0.5, 0.0)
+    km = np.arange(n)[:, None]
+    m_m = np.where(i < km, km - i, 0.0) + np.where(i == km, 0.125, 0.0)
+    return m_v, m_p, m_m
+
+
+def _dense_points(pos: np.ndarray, vel: np.ndarray, acc: np.ndarray, dt: float, per: int) -> np.ndarray:
+    """(n * per + 1, 2) positions of the piecewise-quadratic flight sampled ``per`` times per interval."""
+    s = (np.arange(per) / per * dt)[None, :, None]  # (1, per, 1)
+    pts = pos[:-1, None, :] + vel[:-1, None, :] * s + 0.5 * acc[:, None, :] * s * s
+    return np.concatenate([pts.reshape(-1, 2), pos[-1:]], axis=0)
+
+
+def _clearance(points: np.ndarray, cyl: np.ndarray, bounds: np.ndarray, footprint: float) -> np.ndarray:
+    """(P,) m, footprint edge to the nearest cylinder surface or wall for each point (negative: inside)."""
+    walls = np.minimum.reduce([points[:, 0] - bounds[0], bounds[2] - points[:, 0],
+                               points[:, 1] - bounds[1], bounds[3] - points[:, 1]]) - footprint
+    if len(cyl) == 0:
+        return walls
+    d = np.linalg.norm(points[:, None, :] - cyl[None, :, :2], axis=-1) - cyl[None, :, 2] - footprint
+    return np.minimum(walls, d.min(axis=1))
+
+
+class _Transcription:
+    """The NLP of :func:`min_time_trajectory`: variables z = (a_x (n), a_y (n), T); inequality constraints >= 0."""
+
+    def __init__(self, world: World, a_max: float, v_max: float, footprint: float, j_max: float | None,
+                 n: int) -> None:
+        self.n, self.a_max, self.v_max, self.footprint, self.j_max = n, a_max, v_max, footprint, j_max
+        self.p0 = np.asarray(world.start[:2], dtype=np.float64)
+        self.goal = np.asarray(world.goal[:2], dtype=np.float64)
+        self.goal_radius = float(world.goal_radius)
+        self.cyl = np.asarray(world.cylinders[:, :3], dtype=np.float64)
+        self.bounds = np.asarray(world.bounds, dtype=np.float64)
+        self.m_v, self.m_p, m_m = _integrators(n)
+        self.m_q = np.concatenate([self.m_p[1:], m_m])  # sample points: nodes 1..n, then midpoints 0..n-1
+        self.rows = np.zeros(0, dtype=np.int64)  # obstacle constraints: sample row, cylinder
+        self.cols = np.zeros(0, dtype=np.int64)
+
+    def states(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+        """Accelerations (n, 2), node velocities and positions (n + 1, 2), sample points (2n, 2), dt."""
+        n = self.n
+        a = np.stack([z[:n], z[n:2 * n]], axis=1)
+        dt = float(z[-1]) / n
+        vel = dt * (self.m_v @ a)
+        pos = self.p0 + dt * dt * (self.m_p @ a)
+        q = self.p0 + dt * dt * (self.m_q @ a)
+        return a, vel, pos, q, dt
+
+    def choose_obstacles(self, z: np.ndarray, neighbours: int) -> None:
+        """Constrain each sample point against its ``neighbours`` nearest cylinders in the flight ``z``."""
+        if not len(self.cyl):
+            return
+        q = self.states(z)[3]
+        dist = np.linalg.norm(q[:, None, :] - self.cyl[None, :, :2], axis=-1) - self.cyl[None, :, 2]
+        k = min(neighbours, len(self.cyl))
+        self.rows = np.repeat(np.arange(len(q)), k)
+        self.cols = np.argsort(dist, axis=1)[:, :k].ravel()
+
+    def _rows_jac(self, w: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """d(w . q_row)/da for sample rows ``rows`` with per-axis weights ``w`` (R, 2) -> (R, 2n)."""
+        return np.concatenate([w[:, :1] * self.m_q[rows], w[:, 1:] * self.m_q[rows]], axis=1)
+
+    def cons(self, z: np.ndarray) -> np.ndarray:
+        a, vel, pos, q, dt = self.states(z)
+        b, fp = self.bounds, self.footprint
+        out = [self.a_max ** 2 - np.einsum("ij,ij->i", a, a),
+               self.v_max ** 2 - np.einsum("ij,ij->i", vel[1:], vel[1:]),
+               [self.goal_radius ** 2 - float(np.sum((pos[-1] - self.goal) ** 2))],
+               q[:, 0] - b[0] - fp, b[2] - fp - q[:, 0], q[:, 1] - b[1] - fp, b[3] - fp - q[:, 1]]
+        if len(self.rows):
+            d = q[self.rows] - self.cyl[self.cols, :2]
+            out.append(np.einsum("ij,ij->i", d, d) - (self.cyl[self.cols, 2] + fp) ** 2)
+        if self.j_max is not None:
+            da = np.diff(a, axis=0, prepend=np.zeros((1, 2)))  # from hover: the acceleration before is 0
+            out.append((self.j_max * dt) ** 2 - np.einsum("ij,ij->i", da, da))
+        return np.concatenate(out)
+
+    def jac(self, z: np.ndarray) -> np.ndarray:
+        n = self.n
+        a, vel, pos, q, dt = self.states(z)
+        tt = float(z[-1])
+        dq_dt = 2.0 * (q - self.p0) / tt  # positions relative to the start scale with dt^2
+        r = np.arange(n)
+        ja = np.zeros((n, 2 * n + 1))
+        ja[r, r], ja[r, n + r] = -2 * a[:, 0], -2 * a[:, 1]
+        v1 = vel[1:]
+        jv = np.concatenate([-2 * v1[:, :1] * dt * self.m_v[1:], -2 * v1[:, 1:] * dt * self.m_v[1:],
+                             (-2 * np.einsum("ij,ij->i", v1, v1) / tt)[:, None]], axis=1)
+        e = pos[-1] - self.goal
+        jg = np.concatenate([-2 * e[0] * dt * dt * self.m_p[-1], -2 * e[1] * dt * dt * self.m_p[-1],
+                             [-2 * float(e @ (2.0 * (pos[-1] - self.p0) / tt))]])[None, :]
+        blocks = [ja, jv, jg]
+        every = np.arange(len(q))
+        for axis, sign in ((0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0)):
+            w = np.zeros((len(q), 2))
+            w[:, axis] = sign * dt * dt
+            blocks.append(np.concatenate([self._rows_jac(w, every), (sign * dq_dt[:, axis])[:, None]], axis=1))
+        if len(self.rows):
+            d = q[self.rows] - self.cyl[self.cols, :2]
+            blocks.append(np.concatenate([self._rows_jac(2 * d * dt * dt, self.rows),
+                                          np.einsum("ij,ij->i", 2 * d, dq_dt[self.rows])[:, None]], axis=1))
+        if self.j_max is not None:
+            da = np.diff(a, axis=0, prepend=np.zeros((1, 2)))
+            jj = np.zeros((n, 2 * n + 1))
+            for axis in (0, 1):
+                jj[r, axis * n + r] = -2 * da[:, axis]
+                jj[r[1:], axis * n + r[1:] - 1] = 2 * da[1:, axis]
+            jj[:, -1] = 2 * self.j_max ** 2 * tt / (n * n)
+            blocks.append(jj)
+        return np.concatenate(blocks, axis=0)
+
+    def initial_guess(self, path: np.ndarray) -> np.ndarray:
+        """z for ``path`` (P, 2) flown at half the limits: half ``a_max`` up to half ``v_max``, then cruise
+        (least-squares accelerations through the timed points, lightly regularised)."""
+        n = self.n
+        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+        cruise, acc = 0.5 * self.v_max, 0.5 * self.a_max
+        ramp = cruise * cruise / (2 * acc)
+        length = max(arc[-1] - 0.5 * self.goal_radius, 1e-3)
+        t0 = np.sqrt(2 * length / acc) if length <= ramp else cruise / acc + (length - ramp) / cruise
+        t = np.linspace(0.0, t0, n + 1)
+        s = np.minimum(np.where(t <= cruise / acc, 0.5 * acc * t * t, ramp + cruise * (t - cruise / acc)), length)
+        target = np.stack([np.interp(s, arc, path[:, 0]), np.interp(s, arc, path[:, 1])], axis=1)
+        dt = t0 / n
+        lhs = np.concatenate([self.m_p[1:] * dt * dt, 1e-2 * np.eye(n)])
+        a = [np.linalg.lstsq(lhs, np.concatenate([target[1:, j] - self.p0[j], np.zeros(n)]), rcond=None)[0]
+             for j in range(2)]
+        return np.concatenate([a[0], a[1], [t0]])
+
+
+def min_time_trajectory(world: World, a_max: float, v_max: float, footprint: float, j_max: float | None = None,
+                        n: int = 80, neighbours: int = 4, tol: float = 0.01, max_rounds: int = 4,
+                        max_iter: int = 300) -> MinTimeResult | None:
+    """The fastest point-mass flight from the world's start (at rest) to its goal disc; see the module.
+
+    Args:
+        world: a static cylinder world (meshes and movers are refused: the reference is for cylinders).
+        a_max: horizontal acceleration limit, m/s^2 (the controller's ``max_acc_xy``).
+        v_max: speed limit, m/s (the task's Max_speed, ``speed_limit``).
+        footprint: drone disc radius kept clear of cylinders and walls, m.
+        j_max: limit on the rate of change of the acceleration vector, m/s^3 (None: none, the plain point
+            mass). A drone changes its horizontal acceleration by tilting, so its tilt rate bounds this
+            (:func:`airframe_jerk`); the flight starts hovering, with zero acceleration.
+        n: number of intervals of the transcription.
+        neighbours: obstacle constraints per sample point: the nearest this many cylinders, chosen
+            afresh each round from the previous round's flight.
+        tol: clearance (m) and relative limit tolerance the dense check allows.
+        max_rounds: solves with re-chosen neighbours before giving up on a clean dense check.
+        max_iter: SLSQP iterations per solve.
+
+    Returns:
+        The flight (``converged`` False if no round passed the dense check), or None when no
+        collision-free path exists from start to goal.
+    """
+    from scipy.optimize import minimize
+
+    if len(world.meshes) or len(world.movers):
+        raise ValueError(f"min_time_trajectory: world {world.name!r} has mesh obstacles or moving cylinders; "
+                         "the minimum-time reference handles static cylinders only")
+    if not (a_max > 0 and v_max > 0 and footprint >= 0 and n >= 4 and neighbours >= 1
+            and (j_max is None or j_max > 0)):
+        raise ValueError(f"min_time_trajectory: need a_max > 0, v_max > 0, footprint >= 0, j_max None or > 0, "
+                         f"n >= 4, neighbours >= 1; got {a_max}, {v_max}, {footprint}, {j_max}, {n}, {neighbours}")
+    found = smoothed_shortest_path(world, footprint)
+    if found is None:
+        return None
+    nlp = _Transcription(world, a_max, v_max, footprint, j_max, n)
+    z = nlp.initial_guess(found[0])
+    grad = np.zeros(2 * n + 1)
+    grad[-1] = 1.0
+    bounds = [(None, None)] * (2 * n) + [(1e-2, None)]
+    result = None
+    for _ in range(max_rounds):
+        nlp.choose_obstacles(z, neighbours)
+        res = minimize(lambda x: x[-1], z, jac=lambda x: grad, method="SLSQP", bounds=bounds,
+                       constraints=[{"type": "ineq", "fun": nlp.cons, "jac": nlp.jac}],
+                       options={"maxiter": max_iter, "ftol": 1e-6})
+        z = res.x
+        a, vel, pos, _, dt = nlp.states(z)
+        clear = float(_clearance(_dense_points(pos, vel, a, dt, 16), nlp.cyl, nlp.bounds, footprint).min())
+        jerk = float(np.linalg.norm(np.diff(a, axis=0, prepend=np.zeros((1, 2))), axis=1).max()) / dt
+        ok = (bool(res.success) and clear >= -tol
+              and float(np.linalg.norm(a, axis=1).max()) <= a_max * (1 + tol)
+              and (j_max is None or jerk <= j_max * (1 + tol))
+              and float(np.linalg.norm(vel, axis=1).max()) <= v_max * (1 + tol)
+              and float(np.linalg.norm(pos[-1] - nlp.goal)) <= world.goal_radius * (1 + tol))
+        result = MinTimeResult(time_s=float(z[-1]), pos=pos, vel=vel, acc=a, min_clearance_m=clear,
+                               converged=ok, message=str(res.message))
+        if ok:
+            break
+    return result
+
+
+def airframe_jerk(a_max: float, max_tilt_rate: float, g: float = 9.81) -> float:
+    """The fastest a drone's horizontal acceleration can change, m/s^3, when it tilts at most ``max_tilt_rate``
+    rad/s (the controller's ``max_rate_rp``) and accelerates at most ``a_max`` m/s^2 at constant altitude.
+
+    Horizontal acceleration at tilt theta is g tan(theta), so |da/dt| <= g sec^2(theta) |d theta/dt|, largest at
+    the tilt of ``a_max``: g (1 + (a_max / g)^2) max_tilt_rate. Using the largest keeps the jerk-limited
+    reference a bound no such drone can beat (a tilting drone near level changes its acceleration slower).
+    """
+    if not (a_max > 0 and max_tilt_rate > 0 and g > 0):
+        raise ValueError(f"airframe_jerk: need a_max, max_tilt_rate, g > 0; got {a_max}, {max_tilt_rate}, {g}")
+    return float(g * (1.0 + (a_max / g) ** 2) * max_tilt_rate)

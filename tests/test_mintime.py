@@ -1,0 +1,92 @@
+"""The minimum-time reference (drone_nav.mintime): a point mass round the posts, and the real drone against it."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from drone_nav.analysis import accel_time_bound
+from drone_nav.config import AirframeConfig, ControllerConfig
+from drone_nav.mintime import airframe_jerk, min_time_trajectory
+from drone_nav.world import default_world
+
+FOOTPRINT = AirframeConfig().footprint_radius
+A_MAX, V_MAX = 9.28, 10.0
+
+
+def _empty():
+    return default_world().with_cylinders(np.zeros((0, 4)))
+
+
+def _wall_with_gap():
+    """A row of posts across the diagonal (1.27 m apart, too close to pass) with one post missing off it: the
+    flight must swerve to the gap or round an end of the row."""
+    xs = 2.6 + 0.9 * np.arange(6)
+    posts = [(x, 10.0 - x, 0.3, 2.0) for i, x in enumerate(xs) if i != 1]  # gap at (3.5, 6.5)
+    return default_world().with_cylinders(np.array(posts))
+
+
+def test_in_an_empty_arena_the_point_mass_needs_exactly_the_accel_bound() -> None:
+    w = _empty()
+    found = min_time_trajectory(w, A_MAX, V_MAX, FOOTPRINT)
+    assert found is not None and found.converged
+    length = float(np.linalg.norm(w.goal[:2] - w.start[:2])) - w.goal_radius
+    assert found.time_s == pytest.approx(accel_time_bound(length, V_MAX, A_MAX), rel=0.01)
+    assert np.linalg.norm(found.vel[0]) == 0.0  # from hover
+    assert np.linalg.norm(found.pos[-1] - w.goal[:2]) <= w.goal_radius * 1.01
+
+
+def test_a_jerk_limit_costs_half_the_acceleration_ramp() -> None:
+    """Straight S-curve: reaching a_max takes a_max / j, which delays the flight by a_max / (2 j)."""
+    w = _empty()
+    j = 30.0
+    free = min_time_trajectory(w, A_MAX, V_MAX, FOOTPRINT)
+    limited = min_time_trajectory(w, A_MAX, V_MAX, FOOTPRINT, j_max=j, n=60)
+    assert free is not None and limited is not None and limited.converged
+    assert limited.time_s - free.time_s == pytest.approx(A_MAX / (2 * j), rel=0.15)
+    dt = limited.time_s / len(limited.acc)
+    steps = np.linalg.norm(np.diff(limited.acc, axis=0, prepend=np.zeros((1, 2))), axis=1)
+    assert steps.max() <= j * dt * 1.01
+
+
+def test_airframe_jerk_is_the_tilt_rate_at_the_steepest_tilt() -> None:
+    c = ControllerConfig()
+    j = airframe_jerk(c.max_acc_xy, c.max_rate_rp)
+    assert j == pytest.approx(9.81 * (1 + (c.max_acc_xy / 9.81) ** 2) * c.max_rate_rp)
+    assert j > 9.81 * c.max_rate_rp  # faster than a tilt from level
+    with pytest.raises(ValueError, match="max_tilt_rate"):
+        airframe_jerk(9.0, 0.0)
+
+
+def test_round_posts_the_flight_keeps_clear_obeys_the_limits_and_costs_more_than_the_bound() -> None:
+    w = _wall_with_gap()
+    found = min_time_trajectory(w, A_MAX, V_MAX, FOOTPRINT, j_max=40.0, n=40)
+    assert found is not None and found.converged
+    # Independent dense check of the same piecewise-constant-acceleration flight.
+    dt = found.time_s / len(found.acc)
+    s = np.linspace(0.0, dt, 20, endpoint=False)[None, :, None]
+    pts = (found.pos[:-1, None] + found.vel[:-1, None] * s + 0.5 * found.acc[:, None] * s * s).reshape(-1, 2)
+    gap = np.linalg.norm(pts[:, None] - w.cylinders[None, :, :2], axis=-1) - w.cylinders[None, :, 2] - FOOTPRINT
+    assert gap.min() >= -0.01
+    assert np.linalg.norm(found.vel, axis=1).max() <= V_MAX * 1.01
+    assert np.linalg.norm(found.acc, axis=1).max() <= A_MAX * 1.01
+    cross = pts[np.argmin(np.abs(pts[:, 0] + pts[:, 1] - 10.0))]  # where it crosses the row's line
+    assert 2.6 < cross[0] < 4.4  # through the gap between the posts either side of it
+    empty = min_time_trajectory(_empty(), A_MAX, V_MAX, FOOTPRINT, j_max=40.0, n=40)
+    assert empty is not None and found.time_s > empty.time_s + 0.02  # the swerve costs time
+
+
+def test_meshes_movers_and_bad_limits_are_refused_and_a_closed_world_has_none() -> None:
+    w = default_world()
+    moving = w.replace(movers=np.array([[5.0, 5.0, 0.3, 2.0, 1.0, 0.0]]))
+    with pytest.raises(ValueError, match="moving cylinders"):
+        min_time_trajectory(moving, A_MAX, V_MAX, FOOTPRINT)
+    with pytest.raises(ValueError, match="a_max > 0"):
+        min_time_trajectory(w, 0.0, V_MAX, FOOTPRINT)
+    with pytest.raises(ValueError, match="j_max"):
+        min_time_trajectory(w, A_MAX, V_MAX, FOOTPRINT, j_max=-1.0)
+    ring = [(5.0 + 2.5 * math.cos(a), 5.0 + 2.5 * math.sin(a), 0.4, 2.0) for a in np.linspace(0, 2 * math.pi, 30)]
+    closed = default_world().with_cylinders(np.array(ring)).replace(goal=np.array([5.0, 5.0, 1.0]))
+    assert min_time_trajectory(closed, A_MAX, V_MAX, FOOTPRINT) is None
