@@ -50,7 +50,12 @@ def test_smoke_run_writes_outputs(tiny: Path, tmp_path: Path) -> None:
     assert list((run / "tb").glob("events.out.tfevents.*"))  # TensorBoard scalars
 
 
-def test_resume_is_exact(tiny: Path, tmp_path: Path) -> None:
+@pytest.mark.parametrize("correlation", [0.0, 0.2])
+def test_resume_is_exact(tmp_path: Path, correlation: float) -> None:
+    """Stopped after one iteration and resumed, a run ends where an uninterrupted one does (with white and
+    with correlated exploration noise, which restarts from the reseeded generator at every batch)."""
+    tiny = tmp_path / "tiny.toml"
+    tiny.write_text(TINY + f"noise_correlation = {correlation}\n")
     straight, split = tmp_path / "straight", tmp_path / "split"
     main(["--preset-file", str(tiny), "--run-dir", str(straight), "--no-progress"])
     main(["--preset-file", str(tiny), "--run-dir", str(split), "--no-progress", "--stop-after", "1"])

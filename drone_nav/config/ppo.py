@@ -68,6 +68,14 @@ class PPOConfig:
     """Initial (or fixed) standard deviation of each action, in action units ([-1, 1] = +-max_command_speed).
     The paper's "covariance matrix element value 0.5" is a diagonal covariance of 0.5, i.e.
     std = sqrt(0.5) = 0.7071 (the paper preset uses that)."""
+    noise_correlation: float = 0.0
+    """Correlation time of the exploration noise in collection, s (0: white, drawn afresh at every control step,
+    as in the paper). The collected action is loc + scale * eps with eps an AR(1) process per drone,
+    eps_t = rho eps_(t-1) + sqrt(1 - rho^2) xi_t, rho = exp(-control period / noise_correlation), restarted at
+    each batch: every eps_t is N(0, 1), so the action's logged log-probability is the policy's own Gaussian, as
+    with generalised state-dependent exploration (Raffin et al. 2022). At 50 Hz white noise is averaged away by
+    the velocity loop; correlated noise moves the drone (train/README.md). 'normal' distribution, local
+    collection only."""
     entropy_coef: float = 0.0
     """Weight of the entropy bonus in the loss (-)."""
     critic_coef: float = 0.5
@@ -103,7 +111,9 @@ class PPOConfig:
         base.in_range(self, "clip_epsilon", 1e-6, 1.0)
         base.in_range(self, "gamma", 0.0, 1.0)
         base.in_range(self, "gae_lambda", 0.0, 1.0)
-        base.non_negative(self, "entropy_coef", "critic_coef")
+        base.non_negative(self, "entropy_coef", "critic_coef", "noise_correlation")
+        if self.noise_correlation > 0 and self.distribution != "normal":
+            raise base.ConfigError(self, "noise_correlation", f"needs distribution 'normal', got {self.distribution!r}")
         if not (isinstance(self.max_grad_norm, (int, float)) and self.max_grad_norm > 0
                 and not math.isnan(self.max_grad_norm)):
             raise base.ConfigError(self, "max_grad_norm", f"must be > 0 (inf disables), got {self.max_grad_norm!r}")
@@ -163,7 +173,7 @@ class PPOConfig:
         merged.update(d)
         merged["hidden"] = tuple(merged["hidden"])
         for f in ("max_grad_norm", "lr", "init_std", "clip_epsilon", "gamma", "gae_lambda", "entropy_coef",
-                  "critic_coef"):
+                  "critic_coef", "noise_correlation"):
             if isinstance(merged[f], int) and not isinstance(merged[f], bool):
                 merged[f] = float(merged[f])
         return cls(**merged)

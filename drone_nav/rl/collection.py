@@ -39,8 +39,13 @@ class LocalCollection:
     def __init__(self, world: World | WorldSource, cfg: PPOConfig, env_cfg: EnvConfig,
                  actor: nn.Module, start_iter: int, drone_cfg: DroneConfig | None = None) -> None:
         self.env = ppo.make_env(world, cfg.num_envs, env_cfg, cfg.seed, cfg.env_threads, drone_cfg)
-        self.seeder = ppo.IterationSeeder(self.env, cfg.seed, start_iter)
-        self.collector = ppo.make_collector(self.env, actor, cfg, self.seeder)
+        policy = actor
+        if cfg.noise_correlation > 0:
+            period = 1.0 / (drone_cfg or DroneConfig()).controller.velocity_hz
+            policy = ppo.CorrelatedExploration(actor, cfg.noise_correlation, period)
+        self.seeder = ppo.IterationSeeder(self.env, cfg.seed, start_iter,
+                                          after=policy.restart if cfg.noise_correlation > 0 else None)
+        self.collector = ppo.make_collector(self.env, policy, cfg, self.seeder)
         self._batches = iter(self.collector)
         self.last_timing: dict[str, float] = {}
 
@@ -199,6 +204,9 @@ class RayCollection:
 
     def __init__(self, world_source: dict[str, Any], env: dict[str, Any], cfg: PPOConfig, actor: nn.Module,
                  opts: RayOptions, controller: dict[str, Any] | None = None) -> None:
+        if cfg.noise_correlation > 0:
+            raise ConfigError(cfg, "noise_correlation", "correlated exploration runs in local collection only "
+                              "(--backend local)")
         self.ray = import_ray()
         if cfg.num_envs % opts.workers:
             raise ConfigError("RayOptions", "workers", f"{opts.workers} workers cannot split num_envs = "

@@ -7,13 +7,18 @@ iteration boundary replays exactly what an uninterrupted run does.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
+
 import numpy as np
 import torch
 from tensordict import TensorDictBase
+from torch import nn
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, ReplayBuffer
 from torchrl.data.replay_buffers import SamplerWithoutReplacement
 from torchrl.envs import Compose, EnvBase, ObservationNorm, RewardSum, TransformedEnv
+from torchrl.envs.utils import ExplorationType, exploration_type
 from torchrl.modules import ProbabilisticActor, ValueOperator
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
@@ -99,25 +104,66 @@ def make_env(world: World | WorldSource, num_envs: int, env_cfg: EnvConfig, seed
 
 
 class IterationSeeder:
-    """Collector pre-collect hook: before iteration k, reseed the env and torch from (seed, k).
+    """Collector pre-collect hook: before iteration k, reseed the env and torch from (seed, k), then call
+    ``after`` (e.g. restart the policy's exploration noise).
 
     The collector then resets every drone (``reset_at_each_iter``), so iteration k's data depend only on
     (seed, k) and the weights: resuming at an iteration boundary is exact.
     """
 
-    def __init__(self, env: EnvBase, seed: int, iteration: int = 0) -> None:
+    def __init__(self, env: EnvBase, seed: int, iteration: int = 0, after: Callable[[], None] | None = None) -> None:
         self.env = env
         self.seed = seed
         self.iteration = iteration
+        self.after = after
 
     def __call__(self) -> None:
         """Reseed for ``self.iteration`` and advance it."""
         self.env.set_seed(iteration_seed(self.seed, self.iteration, 0), static_seed=True)
         torch.manual_seed(iteration_seed(self.seed, self.iteration, 1))
         self.iteration += 1
+        if self.after is not None:
+            self.after()
 
 
-def make_collector(env: EnvBase, actor: ProbabilisticActor, cfg: PPOConfig, seeder: IterationSeeder) -> Collector:
+class CorrelatedExploration(nn.Module):
+    """The collection policy of ``PPOConfig.noise_correlation`` > 0: the actor's Gaussian, sampled with AR(1)
+    noise per drone instead of white noise (see that field); deterministic exploration gives the mean.
+
+    Writes what the actor writes ("loc", "scale", "action", "action_log_prob"); :meth:`restart` makes the
+    next call draw the noise afresh (call it at each batch, after reseeding torch).
+    """
+
+    def __init__(self, actor: ProbabilisticActor, correlation: float, period: float) -> None:
+        super().__init__()
+        if not (correlation > 0 and period > 0):
+            raise ValueError(f"CorrelatedExploration: need correlation > 0 and period > 0 s, got {correlation}, "
+                             f"{period}")
+        self.actor = actor
+        self.rho = math.exp(-period / correlation)
+        self.eps: torch.Tensor | None = None
+
+    def restart(self) -> None:
+        """Draw fresh noise at the next call."""
+        self.eps = None
+
+    def forward(self, td: TensorDictBase) -> TensorDictBase:
+        if exploration_type() == ExplorationType.DETERMINISTIC:
+            return self.actor(td)
+        dist = self.actor.get_dist(td)  # writes "loc" and "scale"
+        loc, scale = td.get("loc"), td.get("scale")
+        xi = torch.randn_like(loc)
+        if self.eps is None or self.eps.shape != loc.shape:
+            self.eps = xi
+        else:
+            self.eps = self.rho * self.eps + math.sqrt(1.0 - self.rho * self.rho) * xi
+        action = loc + scale * self.eps
+        td.set("action", action)
+        td.set("action_log_prob", dist.log_prob(action))
+        return td
+
+
+def make_collector(env: EnvBase, actor: nn.Module, cfg: PPOConfig, seeder: IterationSeeder) -> Collector:
     """Single-process collector: ``frames_per_batch`` frames per iteration, shaped (num_envs, steps_per_env)."""
     return Collector(env, actor, frames_per_batch=cfg.frames_per_batch, total_frames=-1, reset_at_each_iter=True,
                      pre_collect_hook=seeder, trust_policy=True, auto_register_policy_transforms=False)
