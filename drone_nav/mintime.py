@@ -7,6 +7,8 @@ of a point mass in the horizontal plane with
 
 * acceleration ``|a| <= a_max`` (the norm, i.e. the tilt budget shared by braking and turning),
 * speed ``|v| <= v_max``,
+* optionally ``|da/dt| <= j_max``: a drone changes its acceleration by tilting, so its tilt rate bounds
+  this (:func:`airframe_jerk`); ``drone_nav.eval --min-time`` uses it,
 * start at rest at the world's start, end anywhere within ``goal_radius`` of the goal (any velocity),
 * the disc of radius ``footprint`` clear of every cylinder and wall,
 

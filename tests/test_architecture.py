@@ -18,7 +18,7 @@ FLOORS: dict[str, int] = {
     # 3: world data (layout, files, generation, solvability, MJCF building) and the task's terms
     "world": 3, "task": 3,
     # 4: pilots and analysis that use the simulation and the world, not the env
-    "analysis": 4, "baseline": 4, "expert": 4,
+    "analysis": 4, "mintime": 4, "baseline": 4, "expert": 4,
     # 5: the environments (engine, world sources, gymnasium and TorchRL wrappers); 6-7: flying and drawing
     "envs": 5, "flights": 6, "render": 7,
     # 8: reinforcement learning (PPO loop, collection, checkpoints, DAgger); 9: the command lines

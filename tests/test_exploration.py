@@ -68,5 +68,5 @@ def test_bad_correlation_settings_are_refused() -> None:
         PPOConfig(noise_correlation=-0.1)
     with pytest.raises(ConfigError, match="noise_correlation: needs distribution 'normal'"):
         PPOConfig(noise_correlation=0.3, distribution="tanh_normal")
-    with pytest.raises(ValueError, match="period"):
+    with pytest.raises(ValueError, match="period > 0"):
         _policy(0.3, period=0.0)

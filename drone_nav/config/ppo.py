@@ -74,8 +74,8 @@ class PPOConfig:
     eps_t = rho eps_(t-1) + sqrt(1 - rho^2) xi_t, rho = exp(-control period / noise_correlation), restarted at
     each batch: every eps_t is N(0, 1), so the action's logged log-probability is the policy's own Gaussian, as
     with generalised state-dependent exploration (Raffin et al. 2022). At 50 Hz white noise is averaged away by
-    the velocity loop; correlated noise moves the drone (train/README.md). 'normal' distribution, local
-    collection only."""
+    the velocity loop; correlated noise moves the drone (train/README.md). 'normal' distribution only; with
+    Ray workers each worker's noise runs on across batches instead of restarting."""
     entropy_coef: float = 0.0
     """Weight of the entropy bonus in the loss (-)."""
     critic_coef: float = 0.5

@@ -77,9 +77,10 @@ class WorkerPolicy(nn.Module):
     and which worker process produced every frame. The root ``observation`` is left raw.
     """
 
-    def __init__(self, actor: nn.Module, obs_dim: int) -> None:
+    def __init__(self, actor: nn.Module, obs_dim: int, noise: ppo.CorrelatedNoise | None = None) -> None:
         super().__init__()
         self.actor = actor
+        self.noise = noise
         self.register_buffer("obs_loc", torch.zeros(obs_dim))
         self.register_buffer("obs_scale", torch.ones(obs_dim))
         self.register_buffer("version", torch.zeros((), dtype=torch.int64))
@@ -87,7 +88,10 @@ class WorkerPolicy(nn.Module):
     def forward(self, td: TensorDictBase) -> TensorDictBase:
         inner = td.select("observation")
         inner.set("observation", (td.get("observation") - self.obs_loc) / self.obs_scale)
-        self.actor(inner)
+        if self.noise is None:
+            self.actor(inner)
+        else:
+            self.noise.act(self.actor, inner)
         td.update(inner.exclude("observation"))
         shape = (*td.batch_size, 1)
         td.set("policy_version", self.version.expand(shape).clone())
@@ -204,16 +208,16 @@ class RayCollection:
 
     def __init__(self, world_source: dict[str, Any], env: dict[str, Any], cfg: PPOConfig, actor: nn.Module,
                  opts: RayOptions, controller: dict[str, Any] | None = None) -> None:
-        if cfg.noise_correlation > 0:
-            raise ConfigError(cfg, "noise_correlation", "correlated exploration runs in local collection only "
-                              "(--backend local)")
         self.ray = import_ray()
         if cfg.num_envs % opts.workers:
             raise ConfigError("RayOptions", "workers", f"{opts.workers} workers cannot split num_envs = "
                               f"{cfg.num_envs} evenly")
         self.cfg, self.opts = cfg, opts
         self.world_source, self.env_dict, self.controller = world_source, env, controller
-        self.policy = WorkerPolicy(actor, env_config_from_dict(env).obs_dim)
+        noise = None
+        if cfg.noise_correlation > 0:  # each worker's copy keeps its own noise (runs on across batches)
+            noise = ppo.CorrelatedNoise(cfg.noise_correlation, 1.0 / ControllerConfig.from_dict(controller).velocity_hz)
+        self.policy = WorkerPolicy(actor, env_config_from_dict(env).obs_dim, noise)
         self.restarts = 0
         self.last_timing: dict[str, float] = {}
         self._owns_ray = False

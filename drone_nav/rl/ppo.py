@@ -126,20 +126,14 @@ class IterationSeeder:
             self.after()
 
 
-class CorrelatedExploration(nn.Module):
-    """The collection policy of ``PPOConfig.noise_correlation`` > 0: the actor's Gaussian, sampled with AR(1)
-    noise per drone instead of white noise (see that field); deterministic exploration gives the mean.
+class CorrelatedNoise:
+    """AR(1) exploration noise per drone for ``PPOConfig.noise_correlation`` > 0 (see that field): samples the
+    actor's Gaussian as loc + scale * eps, eps_t = rho eps_(t-1) + sqrt(1 - rho^2) xi_t; deterministic
+    exploration gives the mean. Plain state, no parameters: it rides beside a policy module."""
 
-    Writes what the actor writes ("loc", "scale", "action", "action_log_prob"); :meth:`restart` makes the
-    next call draw the noise afresh (call it at each batch, after reseeding torch).
-    """
-
-    def __init__(self, actor: ProbabilisticActor, correlation: float, period: float) -> None:
-        super().__init__()
+    def __init__(self, correlation: float, period: float) -> None:
         if not (correlation > 0 and period > 0):
-            raise ValueError(f"CorrelatedExploration: need correlation > 0 and period > 0 s, got {correlation}, "
-                             f"{period}")
-        self.actor = actor
+            raise ValueError(f"CorrelatedNoise: need correlation > 0 and period > 0 s, got {correlation}, {period}")
         self.rho = math.exp(-period / correlation)
         self.eps: torch.Tensor | None = None
 
@@ -147,20 +141,38 @@ class CorrelatedExploration(nn.Module):
         """Draw fresh noise at the next call."""
         self.eps = None
 
-    def forward(self, td: TensorDictBase) -> TensorDictBase:
+    def act(self, actor: ProbabilisticActor, td: TensorDictBase) -> TensorDictBase:
+        """Write what ``actor`` writes ("loc", "scale", "action", "action_log_prob"), with this noise."""
         if exploration_type() == ExplorationType.DETERMINISTIC:
-            return self.actor(td)
-        dist = self.actor.get_dist(td)  # writes "loc" and "scale"
+            return actor(td)
+        dist = actor.get_dist(td)  # writes "loc" and "scale"
         loc, scale = td.get("loc"), td.get("scale")
         xi = torch.randn_like(loc)
         if self.eps is None or self.eps.shape != loc.shape:
             self.eps = xi
         else:
             self.eps = self.rho * self.eps + math.sqrt(1.0 - self.rho * self.rho) * xi
-        action = loc + scale * self.eps
+        action = (loc + scale * self.eps).detach()  # data, like a sample (no graph to the weights)
         td.set("action", action)
-        td.set("action_log_prob", dist.log_prob(action))
+        td.set("action_log_prob", dist.log_prob(action).detach())
         return td
+
+
+class CorrelatedExploration(nn.Module):
+    """The local collection policy with :class:`CorrelatedNoise`; :meth:`restart` it at each batch, after
+    reseeding torch."""
+
+    def __init__(self, actor: ProbabilisticActor, correlation: float, period: float) -> None:
+        super().__init__()
+        self.actor = actor
+        self.noise = CorrelatedNoise(correlation, period)
+
+    def restart(self) -> None:
+        """Draw fresh noise at the next call."""
+        self.noise.restart()
+
+    def forward(self, td: TensorDictBase) -> TensorDictBase:
+        return self.noise.act(self.actor, td)
 
 
 def make_collector(env: EnvBase, actor: nn.Module, cfg: PPOConfig, seeder: IterationSeeder) -> Collector:
