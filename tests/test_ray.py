@@ -54,6 +54,9 @@ def test_frames_come_from_both_workers_with_the_broadcast_weights_and_statistics
         assert len(set(pids.tolist())) == 2  # two worker processes, two drones each
         assert (pids[:2] == pids[0]).all() and (pids[2:] == pids[2]).all()
         assert (first["policy_version"] == 0).all()
+        # The default preset's correlated exploration runs in the workers: successive noise nearly equal.
+        eps = (first["action"] - first["loc"]) / first["scale"]  # (drones, steps, 2)
+        assert cfg.noise_correlation > 0 and float((eps[:, 1:] * eps[:, :-1]).mean() / eps.var()) > 0.7
         # New weights and new observation statistics: the next batch must have been acted on with both.
         with torch.no_grad():
             for p in actor.parameters():
