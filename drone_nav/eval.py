@@ -119,7 +119,7 @@ class EvalArgs:
     min_time: bool = False
     """Also solve each world's minimum-time reference (``drone_nav.mintime``: the fastest point mass under the
     drone's acceleration limit, Max_speed and tilt-rate jerk limit, round the world's cylinders) and report
-    ``min_time_s`` and ``time_over_min_time``; about 10-60 s per world."""
+    ``min_time_s`` and ``time_over_min_time``; 10-110 s per world on a 2-core machine."""
     json: Path | None = None
     """Write the metrics here (JSON; schema: docs/eval.md)."""
     plot: Path | None = None
