@@ -80,6 +80,14 @@ def positive_int(obj: object, *fields: str) -> None:
             raise ConfigError(obj, f, f"must be an integer >= 1, got {v!r}")
 
 
+def non_negative_int(obj: object, *fields: str) -> None:
+    """Each named field must be an int >= 0."""
+    for f in fields:
+        v = _value(obj, f)
+        if not isinstance(v, int) or isinstance(v, bool) or v < 0:
+            raise ConfigError(obj, f, f"must be an integer >= 0, got {v!r}")
+
+
 def one_of(obj: object, field: str, choices: Sequence[str]) -> None:
     """The named field must be one of ``choices``."""
     v = _value(obj, field)

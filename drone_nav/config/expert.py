@@ -124,9 +124,7 @@ class ExpertConfig:
                       "carrot_time", "a_acc", "decel", "path_step", "lead_time", "replan_error")
         base.non_negative(self, "band_clearance", "band_floor", "k_cross")
         base.positive_int(self, "path_points", "curvature_window")
-        if self.band_iterations < 0 or self.curvature_smooth < 0:
-            field = "band_iterations" if self.band_iterations < 0 else "curvature_smooth"
-            raise base.ConfigError(self, field, f"must be >= 0, got {getattr(self, field)}")
+        base.non_negative_int(self, "band_iterations", "curvature_smooth")
         base.one_of(self, "law", ("track", "trace"))
         base.non_negative(self, "margin", "predict", "mover_window", "mover_margin", "soft_margin", "soft_weight")
         base.positive_int(self, "n_dirs", "trace_steps")

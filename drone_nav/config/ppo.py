@@ -103,10 +103,7 @@ class PPOConfig:
     def __post_init__(self) -> None:
         base.positive_int(self, "num_envs", "frames_per_batch", "epochs", "minibatch_size", "eval_episodes",
                           "torch_threads")
-        for f in ("seed", "eval_every", "eval_seed", "env_threads"):
-            v = getattr(self, f)
-            if not isinstance(v, int) or isinstance(v, bool) or v < 0:
-                raise base.ConfigError(self, f, f"must be an integer >= 0, got {v!r}")
+        base.non_negative_int(self, "seed", "eval_every", "eval_seed", "env_threads")
         base.positive(self, "lr", "init_std")
         base.in_range(self, "clip_epsilon", 1e-6, 1.0)
         base.in_range(self, "gamma", 0.0, 1.0)
