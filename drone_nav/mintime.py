@@ -75,16 +75,6 @@ def _dense_points(pos: np.ndarray, vel: np.ndarray, acc: np.ndarray, dt: float, 
     return np.concatenate([pts.reshape(-1, 2), pos[-1:]], axis=0)
 
 
-def _clearance(points: np.ndarray, cyl: np.ndarray, bounds: np.ndarray, footprint: float) -> np.ndarray:
-    """(P,) m, footprint edge to the nearest cylinder surface or wall for each point (negative: inside)."""
-    walls = np.minimum.reduce([points[:, 0] - bounds[0], bounds[2] - points[:, 0],
-                               points[:, 1] - bounds[1], bounds[3] - points[:, 1]]) - footprint
-    if len(cyl) == 0:
-        return walls
-    d = np.linalg.norm(points[:, None, :] - cyl[None, :, :2], axis=-1) - cyl[None, :, 2] - footprint
-    return np.minimum(walls, d.min(axis=1))
-
-
 class _Transcription:
     """The NLP of :func:`min_time_trajectory`: variables z = (a_x (n), a_y (n), T); inequality constraints >= 0."""
 
@@ -242,7 +232,7 @@ def min_time_trajectory(world: World, a_max: float, v_max: float, footprint: flo
                        options={"maxiter": max_iter, "ftol": 1e-6})
         z = res.x
         a, vel, pos, _, dt = nlp.states(z)
-        clear = float(_clearance(_dense_points(pos, vel, a, dt, 16), nlp.cyl, nlp.bounds, footprint).min())
+        clear = float(world.clearance(_dense_points(pos, vel, a, dt, 16), walls=True).min()) - footprint
         jerk = float(np.linalg.norm(np.diff(a, axis=0, prepend=np.zeros((1, 2))), axis=1).max()) / dt
         ok = (bool(res.success) and clear >= -tol
               and float(np.linalg.norm(a, axis=1).max()) <= a_max * (1 + tol)

@@ -39,12 +39,13 @@ class LocalCollection:
     def __init__(self, world: World | WorldSource, cfg: PPOConfig, env_cfg: EnvConfig,
                  actor: nn.Module, start_iter: int, drone_cfg: DroneConfig | None = None) -> None:
         self.env = ppo.make_env(world, cfg.num_envs, env_cfg, cfg.seed, cfg.env_threads, drone_cfg)
-        policy = actor
+        policy: nn.Module = actor
+        restart = None
         if cfg.noise_correlation > 0:
             period = 1.0 / (drone_cfg or DroneConfig()).controller.velocity_hz
             policy = ppo.CorrelatedExploration(actor, cfg.noise_correlation, period)
-        self.seeder = ppo.IterationSeeder(self.env, cfg.seed, start_iter,
-                                          after=policy.restart if cfg.noise_correlation > 0 else None)
+            restart = policy.restart
+        self.seeder = ppo.IterationSeeder(self.env, cfg.seed, start_iter, after=restart)
         self.collector = ppo.make_collector(self.env, policy, cfg, self.seeder)
         self._batches = iter(self.collector)
         self.last_timing: dict[str, float] = {}
