@@ -89,6 +89,9 @@ class EvalArgs:
     privileged map-aware cost-to-go expert (the DAgger teacher)."""
     baseline_speed: float | None = None
     """Baseline cruise speed limit, m/s, up to the command limit (default: pid 3, expert 10)."""
+    expert_law: Literal["track", "trace", "mintime"] | None = None
+    """The expert's law (``ExpertConfig.law``; default: its default, ``track``): ``mintime`` plans each world's
+    minimum-time flight once (seconds per world) and tracks it."""
     layout: Path | None = None
     """World file (.txt/.csv plain map, or .json)."""
     style: str | None = None
@@ -163,6 +166,8 @@ def _parse(argv: Sequence[str] | None) -> EvalArgs:
         raise UsageError("--baseline-speed", f"must be a finite speed > 0 m/s, got {args.baseline_speed}")
     if args.baseline_speed is not None and args.baseline is None:
         raise UsageError("--baseline-speed", "needs --baseline pid or --baseline expert")
+    if args.expert_law is not None and args.baseline != "expert":
+        raise UsageError("--expert-law", "needs --baseline expert")
     if min(args.video_size) < 1:
         raise UsageError("--video-size", f"W and H must be >= 1 pixel, got {' '.join(map(str, args.video_size))}")
     if sum(x is not None for x in (args.layout, args.style, args.suite)) > 1:
@@ -366,7 +371,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             from drone_nav.config.expert import ExpertConfig
             from drone_nav.expert import ExpertPilot
 
-            bcfg = ExpertConfig() if args.baseline_speed is None else ExpertConfig(speed=args.baseline_speed)
+            bcfg = ExpertConfig(**({} if args.baseline_speed is None else {"speed": args.baseline_speed}),
+                                **({} if args.expert_law is None else {"law": args.expert_law}))
             pilots["baseline"] = ExpertPilot(bcfg)
         else:
             bcfg = BaselineConfig() if args.baseline_speed is None else BaselineConfig(speed=args.baseline_speed)

@@ -21,6 +21,7 @@ import numpy as np
 from scipy import ndimage
 
 from drone_nav.config.expert import ExpertConfig
+from drone_nav.mintime import airframe_jerk, min_time_trajectory
 from drone_nav.world.layout import World
 from drone_nav.world.solvable import cost_to_go
 
@@ -49,6 +50,46 @@ class _Paths:
         self.near = np.zeros(n, dtype=np.int64)  # index of the drone's nearest point at the last step
 
 
+class _Flights:
+    """The mintime law's planned flights of N environments, sampled every ``MINTIME_DT`` s, padded with their
+    last sample, and each episode's clock."""
+
+    def __init__(self, n: int) -> None:
+        self.pts = np.zeros((n, 1, 2))  # m
+        self.vel = np.zeros((n, 1, 2))  # m/s
+        self.acc = np.zeros((n, 1, 2))  # m/s^2
+        self.duration = np.zeros(n)  # s, the plan's flight time (its last sample)
+        self.count = np.zeros(n, dtype=np.int64)  # samples in use
+        self.clock = np.zeros(n)  # s since the episode began
+        self.live = np.zeros(n, dtype=bool)  # flying its plan (False: no plan, or strayed: the track law flies)
+
+    def put(self, i: int, pts: np.ndarray, vel: np.ndarray, acc: np.ndarray, duration: float) -> None:
+        """Environment ``i`` flies the samples ``pts``, ``vel``, ``acc`` (K, 2) (lasting ``duration`` s) from now."""
+        k = len(pts)
+        if k > self.pts.shape[1]:  # grow every row, padding with its last sample
+            grow = k - self.pts.shape[1]
+            self.pts, self.vel, self.acc = (np.concatenate([a, np.repeat(a[:, -1:], grow, axis=1)], axis=1)
+                                            for a in (self.pts, self.vel, self.acc))
+        for arr, new in ((self.pts, pts), (self.vel, vel), (self.acc, acc)):
+            arr[i, :k], arr[i, k:] = new, new[-1]
+        self.duration[i], self.count[i], self.clock[i], self.live[i] = duration, k, 0.0, True
+
+    def at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Where each plan has its drone ``t`` (N,) s into the episode: position, velocity, acceleration (N, 2);
+        past its end, on in a straight line at its last velocity."""
+        env = np.arange(len(t))
+        k = np.clip(np.rint(t / MINTIME_DT).astype(np.int64), 0, np.maximum(self.count - 1, 0))
+        past = np.maximum(t - self.duration, 0.0)[:, None]
+        over = past[:, 0] > 0.0
+        k = np.where(over, np.maximum(self.count - 1, 0), k)
+        acc = np.where(over[:, None], 0.0, self.acc[env, k])
+        return self.pts[env, k] + past * self.vel[env, k], self.vel[env, k], acc
+
+
+MINTIME_DT = 0.01
+"""Sampling interval of the mintime law's planned flights, s."""
+
+
 class ExpertPilot:
     """Cost-to-go pilot for N environments of a :class:`~drone_nav.envs.core.NavCore`
     (see :class:`drone_nav.flights.Pilot`): ``reset(core, ids)`` builds the fields of those
@@ -62,6 +103,9 @@ class ExpertPilot:
         self.clear: np.ndarray | None = None  # (N, ny, nx) m beyond the footprint to the nearest obstacle
         self.goal_xy: np.ndarray | None = None  # (N, 2) m
         self._path: _Paths | None = None  # the "track" law's planned paths
+        self._flight: _Flights | None = None  # the "mintime" law's planned flights
+        self._plans: dict[tuple[int, float, float], tuple[World, tuple | None]] = {}  # the mintime law's, per world
+        self._kp_vel, self._period = 1.0, 0.02  # the flown drone's velocity loop gain (1/s), control period (s)
         self._cache_size = cache_size
         a = 2.0 * np.pi * np.arange(self.cfg.n_dirs) / self.cfg.n_dirs
         self._dirs = np.stack([np.cos(a), np.sin(a)], axis=1)  # (K, 2)
@@ -114,6 +158,42 @@ class ExpertPilot:
             self.origin[i] = origin  # type: ignore[index]
             self.goal_xy[i] = worlds[i].goal[:2]  # type: ignore[index]
         self._path.count[ids] = 0  # type: ignore[union-attr]  # the track law plans at the first step
+        if self.cfg.law == "mintime":
+            if self._flight is None or len(self._flight.count) != n:
+                self._flight = _Flights(n)
+            ctrl = core.drone_cfg.controller  # type: ignore[attr-defined]
+            self._kp_vel, self._period = ctrl.kp_vel_xy, 1.0 / ctrl.velocity_hz
+            for i in ids:
+                plan = self._mintime_plan(worlds[i], ctrl.max_acc_xy, ctrl.max_rate_rp)
+                if plan is None:
+                    self._flight.live[i] = False
+                else:
+                    self._flight.put(int(i), *plan)
+
+    def _mintime_plan(self, world: World, max_acc: float, max_rate: float
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float] | None:
+        """The mintime law's flight of ``world`` from its start at rest (positions, velocities, accelerations every
+        ``MINTIME_DT`` s, and its duration), planned once per world and drone; None where there is none (moving
+        cylinders, meshes, no way, or the solver did not converge: the track law flies there)."""
+        key = (id(world), max_acc, max_rate)
+        hit = self._plans.get(key)
+        if hit is not None and hit[0] is world:
+            return hit[1]
+        c = self.cfg
+        found = None
+        if not (len(world.movers) or len(world.meshes)):
+            # To half the goal disc's radius, so that a drone a tracking error off its plan still arrives.
+            inner = world.replace(goal_radius=0.5 * world.goal_radius)
+            for n in (c.mintime_intervals, round(1.25 * c.mintime_intervals)):  # SLSQP sometimes stalls: retry once
+                found = min_time_trajectory(inner, c.mintime_acc * max_acc, c.speed, c.drone_radius + c.mintime_margin,
+                                            j_max=c.mintime_jerk * airframe_jerk(max_acc, max_rate), n=n)
+                if found is None or found.converged:
+                    break
+        plan = (*found.sample(MINTIME_DT), found.time_s) if found is not None and found.converged else None
+        if len(self._plans) >= self._cache_size:
+            self._plans.pop(next(iter(self._plans)))
+        self._plans[key] = (world, plan)
+        return plan
 
     def _lookup(self, which: int, env: np.ndarray, pts: np.ndarray) -> np.ndarray:
         """Field ``which`` (0: with the margin, 1: without) of environments ``env`` (M,) at points
@@ -313,31 +393,30 @@ class ExpertPilot:
         paths.count[env], paths.near[env] = count, 0
 
     def track_velocity(self, pos_xy: np.ndarray, vel_xy: np.ndarray, arrive_speed: float | None = None,
-                       lead: np.ndarray | None = None) -> np.ndarray:
-        """The track law's horizontal velocity command (N, 2) m/s from positions (N, 2) m and velocities (N, 2) m/s
-        (and command delays (N,) s to lead by): plans where there is no path yet, or the drone is more than
-        ``replan_error`` from its path, or at its path's end short of the goal; then the profile's speed along the
-        tangent ``lead_time`` (+ delay) s of flight ahead of the nearest path point, plus ``k_cross`` x the
-        cross-track error back towards the path."""
+                       lead: np.ndarray | None = None, ids: np.ndarray | None = None) -> np.ndarray:
+        """The track law's horizontal velocity command (M, 2) m/s from positions (M, 2) m and velocities (M, 2) m/s
+        of environments ``ids`` (M,; default: all, in order) (and command delays (M,) s to lead by): plans where
+        there is no path yet, or the drone is more than ``replan_error`` from its path, or at its path's end short
+        of the goal; then the profile's speed along the tangent ``lead_time`` (+ delay) s of flight ahead of the
+        nearest path point, plus ``k_cross`` x the cross-track error back towards the path."""
         c = self.cfg
         paths = self._path
         assert paths is not None and self.goal_xy is not None
-        n = len(pos_xy)
-        env = np.arange(n)
+        env = np.arange(len(pos_xy)) if ids is None else np.asarray(ids, dtype=np.int64)
         speed_now = np.linalg.norm(vel_xy, axis=1)
-        last = np.maximum(paths.count - 1, 0)
-        window = np.minimum(np.clip(paths.near[:, None] + np.arange(-5, 60)[None, :], 0, None), last[:, None])
+        last = np.maximum(paths.count[env] - 1, 0)
+        window = np.minimum(np.clip(paths.near[env][:, None] + np.arange(-5, 60)[None, :], 0, None), last[:, None])
         dist = np.linalg.norm(paths.pts[env[:, None], window] - pos_xy[:, None], axis=-1)
-        near = window[env, np.argmin(dist, axis=1)]
+        near = window[np.arange(len(env)), np.argmin(dist, axis=1)]
         off = np.linalg.norm(pos_xy - paths.pts[env, near], axis=1)
-        short = (near >= last) & (np.linalg.norm(pos_xy - self.goal_xy, axis=1) > c.step)
-        replan = (paths.count == 0) | (off > c.replan_error) | short
+        goal = self.goal_xy[env]
+        short = (near >= last) & (np.linalg.norm(pos_xy - goal, axis=1) > c.step)
+        replan = (paths.count[env] == 0) | (off > c.replan_error) | short
         if replan.any():
-            ids = env[replan]
-            self._plan(ids, pos_xy[ids], speed_now[ids])
+            self._plan(env[replan], pos_xy[replan], speed_now[replan])
             near = np.where(replan, 0, near)
-            last = np.maximum(paths.count - 1, 0)
-        paths.near = near
+            last = np.maximum(paths.count[env] - 1, 0)
+        paths.near[env] = near
         ahead = c.lead_time if lead is None else c.lead_time + lead
         k = np.minimum(near + np.round(ahead * speed_now / c.path_step).astype(np.int64), last)
         tangent = paths.tangent[env, k]
@@ -345,9 +424,56 @@ class ExpertPilot:
         cross = np.einsum("nk,nk->n", pos_xy - paths.pts[env, near], normal)
         speed = paths.speed[env, k]
         if arrive_speed is not None:  # stop at the goal, as the trace law does
-            left = np.maximum(np.linalg.norm(self.goal_xy - pos_xy, axis=1) - ahead * speed_now, 0.0)
+            left = np.maximum(np.linalg.norm(goal - pos_xy, axis=1) - ahead * speed_now, 0.0)
             speed = np.minimum(speed, np.sqrt(arrive_speed**2 + 2.0 * c.brake * left))
         return speed[:, None] * tangent - c.k_cross * cross[:, None] * normal
+
+    # ------------------------------------------------------------------------------------------ mintime law
+    def mintime_velocity(self, pos_xy: np.ndarray, vel_xy: np.ndarray, arrive_speed: float | None = None,
+                         lead: np.ndarray | None = None) -> np.ndarray:
+        """The mintime law's horizontal velocity command (N, 2) m/s from positions (N, 2) m and velocities (N, 2)
+        m/s (and command delays (N,) s to lead by); advances each episode's clock by one control period.
+
+        The acceleration asked is the plan's ``mintime_delay`` s ahead plus ``mintime_kp`` x the position error and
+        ``mintime_kv`` x the velocity error against where the plan is now (with a command delay: where it will be
+        when the command lands, against the state extrapolated there), and the command is the velocity the drone's
+        velocity loop (gain kp_vel_xy) turns into that acceleration: v + a / kp_vel_xy. Past the plan's end (it
+        ends at half the goal disc's radius) the command is straight at the goal at the plan's last speed.
+        Environments without a plan, or whose drone is more than ``mintime_stray`` from where its plan has it
+        (then for the rest of the episode), fly the track law."""
+        c = self.cfg
+        fl = self._flight
+        assert fl is not None and self.goal_xy is not None
+        d = np.zeros(len(pos_xy)) if lead is None else lead
+        pos_at = pos_xy + d[:, None] * vel_xy  # where the drone is when the command lands
+        p, v, _ = fl.at(fl.clock + d)
+        _, _, a = fl.at(fl.clock + d + c.mintime_delay)
+        err = p - pos_at
+        over = fl.clock >= fl.duration  # past the plan's end (inside the goal disc's inner half): straight at the goal
+        strayed = fl.live & ~over & (np.linalg.norm(err, axis=1) > c.mintime_stray)
+        if strayed.any():
+            fl.live[strayed] = False
+            self._path.count[strayed] = 0  # type: ignore[union-attr]  # the track law plans from here
+        fl.clock += self._period
+        want = a + c.mintime_kv * (v - vel_xy) + c.mintime_kp * err
+        cmd = vel_xy + want / self._kp_vel
+        if over.any():
+            to_goal = self.goal_xy[over] - pos_xy[over]
+            cmd[over] = to_goal / np.maximum(np.linalg.norm(to_goal, axis=1), 1e-9)[:, None] * \
+                np.linalg.norm(v[over], axis=1)[:, None]
+        if arrive_speed is not None:  # stop at the goal, as the other laws do (the drone then falls behind its
+            # plan and the track law takes over)
+            speed = np.linalg.norm(cmd, axis=1)
+            left = np.maximum(np.linalg.norm(self.goal_xy - pos_xy, axis=1) - d * np.linalg.norm(vel_xy, axis=1),
+                              0.0)
+            cap = np.sqrt(arrive_speed**2 + 2.0 * c.brake * left)
+            cmd *= np.minimum(1.0, cap / np.maximum(speed, 1e-9))[:, None]
+        off_plan = ~fl.live
+        if off_plan.any():
+            ids = np.flatnonzero(off_plan)
+            cmd[off_plan] = self.track_velocity(pos_xy[off_plan], vel_xy[off_plan], arrive_speed,
+                                                None if lead is None else lead[off_plan], ids)
+        return cmd
 
     def __call__(self, core: object, obs: np.ndarray) -> np.ndarray:
         """Actions (N, 2) in [-1, 1] for :func:`drone_nav.flights.fly`."""
@@ -361,7 +487,9 @@ class ExpertPilot:
         lead = None
         if self.cfg.lead_latency and perturb is not None and np.any(perturb.k_act > 0):
             lead = perturb.k_act * perturb.dt  # (N,) s: each environment's command delay
-        if self.cfg.law == "track" and not aware:
+        if self.cfg.law == "mintime" and not aware:
+            v = self.mintime_velocity(pos, core.sim.vel[:, :2], env_cfg.arrive_speed, lead)  # type: ignore[attr-defined]
+        elif self.cfg.law == "track" and not aware:
             v = self.track_velocity(pos, core.sim.vel[:, :2], env_cfg.arrive_speed, lead)  # type: ignore[attr-defined]
         else:
             v = self.velocity(pos, core.sim.vel[:, :2], core.goal[:, :2],  # type: ignore[attr-defined]

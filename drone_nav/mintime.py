@@ -52,6 +52,20 @@ class MinTimeResult:
     message: str
     """The solver's message."""
 
+    def sample(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Positions (K, 2) m, velocities (K, 2) m/s and accelerations (K, 2) m/s^2 of the flight every ``dt`` s
+        from 0 to ``time_s`` (the last sample at ``time_s`` itself): the exact piecewise-quadratic flight, not an
+        interpolation of the nodes (a sample on a node takes the acceleration of the interval it starts)."""
+        if not dt > 0:
+            raise ValueError(f"MinTimeResult.sample: dt must be > 0 s, got {dt}")
+        n = len(self.acc)
+        h = self.time_s / n
+        t = np.append(np.arange(0.0, self.time_s, dt), self.time_s)
+        k = np.minimum(np.floor(t / h + 1e-9).astype(np.int64), n - 1)  # a node's sample starts its interval
+        s = (t - k * h)[:, None]
+        return (self.pos[k] + self.vel[k] * s + 0.5 * self.acc[k] * s * s, self.vel[k] + self.acc[k] * s,
+                self.acc[k])
+
 
 def _integrators(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Matrices M with v = dt M_v a, p_node = p0 + dt^2 M_p a, p_mid = p0 + dt^2 M_m a (one axis).

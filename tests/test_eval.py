@@ -158,6 +158,20 @@ def test_eval_plain_text_layout(tmp_path: Path) -> None:
     assert doc["overall"]["time_over_accel_bound"] == pytest.approx(w["time_over_accel_bound"])
 
 
+def test_eval_expert_law_flag_picks_the_law(tmp_path: Path) -> None:
+    """``--expert-law mintime`` flies the expert that tracks its planned minimum-time flight: recorded in the
+    metadata, and faster than the default track law round the same two posts."""
+    layout = tmp_path / "map.txt"
+    layout.write_text("4, 6\n6.5, 4.5, 0.4\n")
+    runs = {law: eval_main(["--baseline", "expert", "--expert-law", law, "--layout", str(layout), "--episodes", "3"])
+            for law in ("mintime", "track")}
+    assert runs["mintime"]["meta"]["baseline"]["law"] == "mintime"
+    assert runs["track"]["meta"]["baseline"]["law"] == "track"
+    fast, track = runs["mintime"]["worlds"][0], runs["track"]["worlds"][0]
+    assert fast["success_rate"] == track["success_rate"] == 1.0
+    assert fast["mean_time_to_goal_s"] < track["mean_time_to_goal_s"]
+
+
 def test_eval_min_time_reference_lies_between_the_accel_bound_and_the_flight(tmp_path: Path) -> None:
     layout = tmp_path / "map.txt"
     layout.write_text("4, 6\n6.5, 4.5, 0.4\n")

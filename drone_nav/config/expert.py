@@ -19,6 +19,13 @@ class ExpertConfig:
     profile's speed along the path's tangent ``lead_time`` s ahead, plus ``k_cross`` x the cross-track error
     back towards the path; it plans again from where the drone is when it strays more than
     ``replan_error`` from the path. With moving cylinders in view it flies the ``"trace"`` law instead.
+    ``"mintime"``: plans the world's minimum-time flight once (:func:`drone_nav.mintime.min_time_trajectory`
+    from the world's start at rest, with a fraction of the drone's acceleration and jerk limits and a clearance
+    margin: ``mintime_*``; seconds to a minute per world, cached) and tracks it in time (the plan's acceleration
+    fed forward through the drone's velocity loop, with position and velocity feedback against where the plan is
+    at the episode's clock); where there is no plan (moving cylinders, no converged solve) or the drone strays
+    from it, the track law flies. A pilot for evaluation: as a DAgger
+    teacher over generated worlds it would solve once per world.
     ``"trace"`` (the law before issue 13's speed pass; presets measured with it pin it):
 
     The field is the 8-connected grid distance to the goal (m) around the obstacles inflated by the
@@ -29,9 +36,10 @@ class ExpertConfig:
     point on it and flies as fast as the turns of that path allow (see ``a_lat``), capped at ``speed``.
     """
 
-    law: Literal["track", "trace"] = "track"
+    law: Literal["track", "trace", "mintime"] = "track"
     """``"track"``: plan one smoothed path with a speed profile and track it; ``"trace"``: re-trace the descent
-    path every step and fly as fast as its turns allow (see above). Held-out suite, 20 episodes per world,
+    path every step and fly as fast as its turns allow; ``"mintime"``: plan the minimum-time flight and track it
+    (see above). Held-out suite, 20 episodes per world,
     agile envelope: trace (a_lat 5, speed 8) 100 %, 2.34 x the acceleration-aware bound; track 99.9 %, 1.72 x
     (docs/eval.md). As a DAgger teacher the trace law is the better one: ``generalist_agile.toml`` with a
     track-law teacher (``generalist_agile_track.toml``) reached 46.7 % on the held-out suite at 1.74 x against
@@ -118,14 +126,45 @@ class ExpertConfig:
     same (held-out: 99.9 %, 1.73 x and 1.72 x; replanning every step: 100 %, 1.74 x over 5 episodes per
     world); as a DAgger teacher 0.3 taught a 44 % student where 1.0 taught 22 % (the trace law: 42 %) in
     tests/test_expert.py's small setup: the nearer the label is to a function of the state, the better."""
+    # ------------------------------------------------------------------ the "mintime" law
+    mintime_acc: float = 0.9
+    """Mintime: the planned flight's acceleration limit, as a fraction of the flown drone's ``max_acc_xy`` (the
+    velocity loop needs some headroom to catch up; tuning worlds as for ``mintime_delay``: 0.95 flies the same,
+    100 %, 1.34x)."""
+    mintime_jerk: float = 0.5
+    """Mintime: the planned flight's jerk limit, as a fraction of :func:`drone_nav.mintime.airframe_jerk` at the
+    drone's ``max_acc_xy`` and ``max_rate_rp`` (that is the limit at full tilt; near level the airframe manages
+    about half of it)."""
+    mintime_margin: float = 0.15
+    """Mintime: clearance the planned flight keeps beyond ``drone_radius``, m (room for the tracking error)."""
+    mintime_intervals: int = 80
+    """Mintime: intervals of the plan's transcription (:func:`drone_nav.mintime.min_time_trajectory`'s ``n``;
+    fewer solve faster and coarser)."""
+    mintime_kp: float = 6.0
+    """Mintime: acceleration asked per metre of position error against the plan at the episode's clock, 1/s^2."""
+    mintime_kv: float = 4.0
+    """Mintime: acceleration asked per m/s of velocity error against the plan, 1/s."""
+    mintime_delay: float = 0.15
+    """Mintime: the acceleration fed forward is the plan's this many seconds ahead (the drone needs about that
+    long to tilt to a new acceleration beyond what its velocity loop's gain accounts for), s. On 12 generated
+    tuning worlds (six styles, 25 and 34 cylinders, seeds 500001-2, not the suites; 10 episodes each): 0.15 s
+    100 %, 1.35x the accel bound, least clearance beyond the footprint 0.04 m; 0.1 s 100 %, 1.35x, but grazing
+    (-0.015 m); 0.2 s collides (90 % in one world)."""
+    mintime_stray: float = 0.5
+    """Mintime: a drone this far from where its plan has it flies the track law for the rest of its episode, m."""
 
     def __post_init__(self) -> None:
         base.positive(self, "speed", "min_speed", "a_lat", "brake", "drone_radius", "resolution", "step",
-                      "carrot_time", "a_acc", "decel", "path_step", "lead_time", "replan_error")
+                      "carrot_time", "a_acc", "decel", "path_step", "lead_time", "replan_error", "mintime_jerk",
+                      "mintime_stray")
+        base.in_range(self, "mintime_acc", 1e-3, 1.0)
+        base.non_negative(self, "mintime_margin", "mintime_kp", "mintime_kv", "mintime_delay")
         base.non_negative(self, "band_clearance", "band_floor", "k_cross")
-        base.positive_int(self, "path_points", "curvature_window")
+        base.positive_int(self, "path_points", "curvature_window", "mintime_intervals")
+        if self.mintime_intervals < 4:
+            raise base.ConfigError(self, "mintime_intervals", f"must be >= 4, got {self.mintime_intervals}")
         base.non_negative_int(self, "band_iterations", "curvature_smooth")
-        base.one_of(self, "law", ("track", "trace"))
+        base.one_of(self, "law", ("track", "trace", "mintime"))
         base.non_negative(self, "margin", "predict", "mover_window", "mover_margin", "soft_margin", "soft_weight")
         base.positive_int(self, "n_dirs", "trace_steps")
         if self.min_speed > self.speed:
