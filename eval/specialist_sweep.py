@@ -88,7 +88,8 @@ def sweep_world(world: Path, args: argparse.Namespace) -> dict[str, Any]:
     for kind in ("pid", "expert") if args.baselines else ():
         b_json = run_dir / f"{kind}.json"
         _run([sys.executable, "-m", "drone_nav.eval", "--checkpoint", str(run_dir / "checkpoints" / "best.pt"),
-              "--baseline", kind, "--layout", str(world), "--episodes", str(args.episodes), "--json", str(b_json)])
+              "--baseline", kind, "--layout", str(world), "--episodes", str(args.episodes), "--json", str(b_json),
+              *(["--expert-law", args.expert_law] if kind == "expert" and args.expert_law else [])])
         bo = json.loads(b_json.read_text())["pilots"]["baseline"]["overall"]
         row[f"{kind}_success"], row[f"{kind}_time_s"] = bo["success_rate"], bo["mean_time_to_goal_s"]
     return row
@@ -187,6 +188,8 @@ def main() -> None:
     ap.add_argument("--min-time", action="store_true", help="also solve each world's minimum-time reference "
                     "(drone_nav.eval --min-time) and give the time over it")
     ap.add_argument("--no-baselines", dest="baselines", action="store_false", help="skip the pid/expert flights")
+    ap.add_argument("--expert-law", choices=("track", "trace", "mintime"), default=None,
+                    help="the expert's law (drone_nav.eval --expert-law; default: ExpertConfig's, track)")
     ap.add_argument("--out", type=Path, default=Path("runs/sweep"), help="run directories and sweep.json")
     ap.add_argument("--markdown", action="store_true", help="print the table as Markdown too")
     ap.add_argument("--extra-frames", type=int, default=0, help="second pass: resume each finished world for N "

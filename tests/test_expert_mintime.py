@@ -57,7 +57,7 @@ def test_mintime_expert_flies_its_plan_collision_free_and_faster_than_the_track_
     track = fly(NavCore(world, 10, seed=1), ExpertPilot(ExpertConfig(law="track")))
     assert np.all(mintime.outcome == task.ARRIVED), mintime.outcome.tolist()
     assert np.all(track.outcome == task.ARRIVED)
-    assert mintime.steps.mean() <= 0.85 * track.steps.mean()  # measured: 113 against 147 steps
+    assert mintime.steps.mean() <= 0.85 * track.steps.mean()  # measured: 109 against 147 steps
     flights = expert._flight
     assert flights is not None
     pts, vel = flights.pts[0, :flights.count[0]], flights.vel[0, :flights.count[0]]

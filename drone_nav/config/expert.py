@@ -135,21 +135,25 @@ class ExpertConfig:
     """Mintime: the planned flight's jerk limit, as a fraction of :func:`drone_nav.mintime.airframe_jerk` at the
     drone's ``max_acc_xy`` and ``max_rate_rp`` (that is the limit at full tilt; near level the airframe manages
     about half of it)."""
-    mintime_margin: float = 0.15
-    """Mintime: clearance the planned flight keeps beyond ``drone_radius``, m (room for the tracking error)."""
+    mintime_margin: float = 0.1
+    """Mintime: clearance the planned flight keeps beyond ``drone_radius``, m (room for the tracking error; each
+    0.05 m costs about 0.16 s on paper-random: 2.39 s with none, 2.57, 2.74, 2.90 s at 0.05, 0.1, 0.15 m)."""
     mintime_intervals: int = 80
     """Mintime: intervals of the plan's transcription (:func:`drone_nav.mintime.min_time_trajectory`'s ``n``;
     fewer solve faster and coarser)."""
-    mintime_kp: float = 6.0
-    """Mintime: acceleration asked per metre of position error against the plan at the episode's clock, 1/s^2."""
-    mintime_kv: float = 4.0
+    mintime_kp: float = 9.0
+    """Mintime: acceleration asked per metre of position error against the plan at the episode's clock, 1/s^2.
+    Tuning worlds (see ``mintime_delay``): kp 6, kv 4 at a 0.15 m margin keep 0.041 m of clearance beyond the
+    footprint at least; kp 9, kv 5 keep 0.078 m, and 0.039 m at a 0.1 m margin (100 %, 1.31x the accel bound
+    against 1.35x)."""
+    mintime_kv: float = 5.0
     """Mintime: acceleration asked per m/s of velocity error against the plan, 1/s."""
     mintime_delay: float = 0.15
     """Mintime: the acceleration fed forward is the plan's this many seconds ahead (the drone needs about that
     long to tilt to a new acceleration beyond what its velocity loop's gain accounts for), s. On 12 generated
-    tuning worlds (six styles, 25 and 34 cylinders, seeds 500001-2, not the suites; 10 episodes each): 0.15 s
-    100 %, 1.35x the accel bound, least clearance beyond the footprint 0.04 m; 0.1 s 100 %, 1.35x, but grazing
-    (-0.015 m); 0.2 s collides (90 % in one world)."""
+    tuning worlds (six styles, 25 and 34 cylinders, seeds 500001-2, not the suites; 10 episodes each; kp 6,
+    kv 4, margin 0.15 m): 0.15 s 100 %, 1.35x the accel bound, least clearance beyond the footprint 0.04 m;
+    0.1 s 100 %, 1.35x, but grazing (-0.015 m); 0.2 s collides (90 % in one world)."""
     mintime_stray: float = 0.5
     """Mintime: a drone this far from where its plan has it flies the track law for the rest of its episode, m."""
 
