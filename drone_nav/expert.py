@@ -435,19 +435,23 @@ class ExpertPilot:
         m/s (and command delays (N,) s to lead by); advances each episode's clock by one control period.
 
         The acceleration asked is the plan's ``mintime_delay`` s ahead plus ``mintime_kp`` x the position error and
-        ``mintime_kv`` x the velocity error against where the plan is now (with a command delay: where it will be
-        when the command lands, against the state extrapolated there), and the command is the velocity the drone's
-        velocity loop (gain kp_vel_xy) turns into that acceleration: v + a / kp_vel_xy. Past the plan's end (it
-        ends at half the goal disc's radius) the command is straight at the goal at the plan's last speed.
-        Environments without a plan, or whose drone is more than ``mintime_stray`` from where its plan has it
-        (then for the rest of the episode), fly the track law."""
+        ``mintime_kv`` x the velocity error against where the plan is now (with a command delay d the plan's clock
+        starts when the first command lands, and the state is extrapolated d ahead), and the command is the velocity the
+        drone's velocity loop (gain kp_vel_xy) turns into that acceleration: v + a / kp_vel_xy. Past the plan's end (it
+        ends at half the goal disc's radius) the command is straight at the goal at the plan's last speed. Environments
+        without a plan, or whose drone is more than ``mintime_stray`` from where its plan has it (then for the rest of
+        the episode), fly the track law."""
         c = self.cfg
         fl = self._flight
         assert fl is not None and self.goal_xy is not None
-        d = np.zeros(len(pos_xy)) if lead is None else lead
-        pos_at = pos_xy + d[:, None] * vel_xy  # where the drone is when the command lands
-        p, v, _ = fl.at(fl.clock + d)
-        _, _, a = fl.at(fl.clock + d + c.mintime_delay)
+        # With a command delay d the plan's clock starts when the first command lands: the command given at the
+        # episode's time t lands at plan time t, and is compared with the state extrapolated to then.
+        d = (np.zeros(len(pos_xy)) if lead is None else lead)[:, None]
+        _, _, a_now = fl.at(np.maximum(fl.clock - d[:, 0], 0.0))  # the drone's acceleration, as the plan has it
+        vel_at = vel_xy + d * a_now
+        pos_at = pos_xy + d * vel_xy + 0.5 * d * d * a_now
+        p, v, _ = fl.at(fl.clock)
+        _, _, a = fl.at(fl.clock + c.mintime_delay)
         err = p - pos_at
         over = fl.clock >= fl.duration  # past the plan's end (inside the goal disc's inner half): straight at the goal
         strayed = fl.live & ~over & (np.linalg.norm(err, axis=1) > c.mintime_stray)
@@ -455,8 +459,8 @@ class ExpertPilot:
             fl.live[strayed] = False
             self._path.count[strayed] = 0  # type: ignore[union-attr]  # the track law plans from here
         fl.clock += self._period
-        want = a + c.mintime_kv * (v - vel_xy) + c.mintime_kp * err
-        cmd = vel_xy + want / self._kp_vel
+        want = a + c.mintime_kv * (v - vel_at) + c.mintime_kp * err
+        cmd = vel_at + want / self._kp_vel
         if over.any():
             to_goal = self.goal_xy[over] - pos_xy[over]
             cmd[over] = to_goal / np.maximum(np.linalg.norm(to_goal, axis=1), 1e-9)[:, None] * \
@@ -464,7 +468,7 @@ class ExpertPilot:
         if arrive_speed is not None:  # stop at the goal, as the other laws do (the drone then falls behind its
             # plan and the track law takes over)
             speed = np.linalg.norm(cmd, axis=1)
-            left = np.maximum(np.linalg.norm(self.goal_xy - pos_xy, axis=1) - d * np.linalg.norm(vel_xy, axis=1),
+            left = np.maximum(np.linalg.norm(self.goal_xy - pos_xy, axis=1) - d[:, 0] * np.linalg.norm(vel_xy, axis=1),
                               0.0)
             cap = np.sqrt(arrive_speed**2 + 2.0 * c.brake * left)
             cmd *= np.minimum(1.0, cap / np.maximum(speed, 1e-9))[:, None]

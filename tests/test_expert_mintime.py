@@ -126,6 +126,22 @@ def test_on_its_plan_the_command_feeds_the_plan_forward_and_a_stray_drone_flies_
     assert flights.live.all()  # not a stray: the plan is over
 
 
+def test_under_command_delay_the_plan_starts_when_the_first_command_lands(world) -> None:  # type: ignore[no-untyped-def]
+    """With 60 ms of action latency the expert that knows the delay (``lead_latency``) still flies every episode
+    on its plan; one blind to it falls behind the plan while it accelerates at its limit (it cannot catch up
+    a late start), strays, and collides or leaves in some episodes (measured: 10 of 10 against 6 of 10)."""
+    from drone_nav.config.env import EnvConfig, RandomizationConfig
+
+    env_cfg = EnvConfig(randomization=RandomizationConfig(action_latency=(0.06, 0.06)))
+    knows = fly(NavCore(world, 10, env_cfg=env_cfg, seed=0), ExpertPilot(ExpertConfig(law="mintime", **FAST)))
+    blind = fly(NavCore(world, 10, env_cfg=env_cfg, seed=0),
+                ExpertPilot(ExpertConfig(law="mintime", lead_latency=False, **FAST)))
+    assert np.all(knows.outcome == task.ARRIVED), knows.outcome.tolist()
+    for i in range(10):
+        assert world.clearance(knows.pos[i, :knows.steps[i] + 1, :2], walls=True).min() > 0.3555
+    assert np.sum(blind.outcome == task.ARRIVED) < 10
+
+
 def test_worlds_with_movers_fly_the_other_laws(world) -> None:  # type: ignore[no-untyped-def]
     """A world with a moving cylinder has no minimum-time plan: where the expert ignores movers it flies the track
     law, where it sees them the trace law (the only law that dodges them), exactly as those laws would."""

@@ -37,13 +37,13 @@ class ExpertConfig:
     """
 
     law: Literal["track", "trace", "mintime"] = "track"
-    """``"track"``: plan one smoothed path with a speed profile and track it; ``"trace"``: re-trace the descent
-    path every step and fly as fast as its turns allow; ``"mintime"``: plan the minimum-time flight and track it
-    (see above; held-out suite, 20 episodes per world: 100 %, 1.21x the accel bound; paper suite 100 %, 1.32x). Held-out suite, 20 episodes per world,
-    agile envelope: trace (a_lat 5, speed 8) 100 %, 2.34 x the acceleration-aware bound; track 99.9 %, 1.72 x
-    (docs/eval.md). As a DAgger teacher the trace law is the better one: ``generalist_agile.toml`` with a
-    track-law teacher (``generalist_agile_track.toml``) reached 46.7 % on the held-out suite at 1.74 x against
-    84.4 % at 2.62 x (train/README.md); the generalist presets pin ``law = "trace"``."""
+    """``"track"``: plan one smoothed path with a speed profile and track it; ``"trace"``: re-trace the descent path
+    every step and fly as fast as its turns allow; ``"mintime"``: plan the minimum-time flight and track it (see above).
+    Held-out suite, 20 episodes per world, agile envelope: trace (a_lat 5, speed 8) 100 %, 2.34 x the acceleration-aware
+    bound; track 99.9 %, 1.72 x; mintime 100 %, 1.21 x (paper suite 1.32 x; docs/eval.md). As a DAgger teacher the trace
+    law is the better one: ``generalist_agile.toml`` with a track-law teacher (``generalist_agile_track.toml``) reached
+    46.7 % on the held-out suite at 1.74 x against 84.4 % at 2.62 x (train/README.md); the generalist presets pin ``law
+    = "trace"``."""
     speed: float = 10.0
     """Cruise speed cap, m/s (the task's Max_speed, EnvConfig.speed_limit; 8 before issue 13's speed pass)."""
     min_speed: float = 1.0
