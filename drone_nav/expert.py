@@ -1,8 +1,10 @@
 """A privileged expert pilot: it knows the whole static map and descends its cost-to-go field.
 
-Two laws (:class:`~drone_nav.config.expert.ExpertConfig` ``law``): ``"track"`` plans one smoothed path per
+Three laws (:class:`~drone_nav.config.expert.ExpertConfig` ``law``): ``"track"`` plans one smoothed path per
 episode from the field, with a speed profile, and tracks it (planning again when the drone strays);
-``"trace"`` re-traces a short descent path every step and flies as fast as its turns allow.
+``"trace"`` re-traces a short descent path every step and flies as fast as its turns allow; ``"mintime"``
+plans each world's minimum-time flight once (:mod:`drone_nav.mintime`) and tracks it in time, handing over
+to the track law off the plan.
 
 It is the teacher of :mod:`drone_nav.rl.imitation` (DAgger), and an upper reference in evaluation
 (``python -m drone_nav.eval --baseline expert``). Unlike :class:`~drone_nav.baseline.BaselinePilot`,
