@@ -142,6 +142,17 @@ def test_under_command_delay_the_plan_starts_when_the_first_command_lands(world)
     assert np.sum(blind.outcome == task.ARRIVED) < 10
 
 
+def test_a_task_that_must_arrive_slowly_is_handed_to_the_track_law(world) -> None:  # type: ignore[no-untyped-def]
+    """With ``arrive_speed`` the plan (which ends at full speed) is capped near the goal; the drone falls behind
+    it and the track law brings it in slowly (measured: 10 of 10, 178 steps against the track law's 196)."""
+    from drone_nav.config.env import EnvConfig
+
+    expert = ExpertPilot(ExpertConfig(law="mintime", **FAST))
+    flights = fly(NavCore(world, 10, env_cfg=EnvConfig(arrive_speed=1.0), seed=1), expert)
+    assert np.all(flights.outcome == task.ARRIVED), flights.outcome.tolist()
+    assert expert._flight is not None and not expert._flight.live.any()
+
+
 def test_worlds_with_movers_fly_the_other_laws(world) -> None:  # type: ignore[no-untyped-def]
     """A world with a moving cylinder has no minimum-time plan: where the expert ignores movers it flies the track
     law, where it sees them the trace law (the only law that dodges them), exactly as those laws would."""
