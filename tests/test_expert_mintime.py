@@ -34,7 +34,7 @@ def test_sample_is_the_exact_piecewise_quadratic_flight(world) -> None:  # type:
     h = found.time_s / 40
     dt = h / 4  # four samples per interval
     pos, vel, acc = found.sample(dt)
-    assert len(pos) == len(vel) == 40 * 4 + 1 or len(pos) == 40 * 4 + 2  # the last sample is at time_s itself
+    assert len(pos) == len(vel) in (40 * 4 + 1, 40 * 4 + 2)  # the last sample is at time_s itself
     np.testing.assert_allclose(pos[:-1:4][:40], found.pos[:40], atol=1e-9)
     np.testing.assert_allclose(vel[:-1:4][:40], found.vel[:40], atol=1e-9)
     np.testing.assert_allclose(pos[-1], found.pos[-1], atol=1e-9)
@@ -67,8 +67,10 @@ def test_mintime_expert_flies_its_plan_collision_free_and_faster_than_the_track_
     acc = np.linalg.norm(np.diff(vel, axis=0), axis=1) / MINTIME_DT
     assert acc.max() <= cfg.mintime_acc * ctrl.max_acc_xy * 1.02
     jerk_cap = cfg.mintime_jerk * airframe_jerk(ctrl.max_acc_xy, ctrl.max_rate_rp)
-    assert acc[: int(0.5 * cfg.mintime_acc * ctrl.max_acc_xy / jerk_cap / MINTIME_DT)].max() < \
-        cfg.mintime_acc * ctrl.max_acc_xy  # from hover it ramps up at the jerk limit, not at once
+    h = flights.duration[0] / cfg.mintime_intervals  # one interval of the plan's piecewise-constant acceleration
+    t = np.arange(len(acc)) * MINTIME_DT
+    assert np.all(acc <= jerk_cap * (t + h) * 1.02)  # from hover it ramps up at most at the jerk limit
+    assert acc[t < 0.1].max() < 0.5 * acc.max()
     for i in range(10):
         flown = mintime.pos[i, :mintime.steps[i] + 1, :2]
         assert world.clearance(flown, walls=True).min() > 0.3555  # the footprint never touches a post
