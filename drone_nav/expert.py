@@ -270,6 +270,13 @@ class ExpertPilot:
             heading[e[found]] = self._dirs[np.argmin(vals[found], axis=1)]
         return heading
 
+    def _stop_cap(self, arrive_speed: float, to_goal: np.ndarray, flown: np.ndarray | float) -> np.ndarray:
+        """(N,) m/s: the speed from which the drone still slows to ``arrive_speed`` at the goal braking at
+        ``brake``, v^2 = v_a^2 + 2 brake d, over the distance ``to_goal`` (N, 2) m less what it flies before
+        the command takes hold (``flown``, m)."""
+        left = np.maximum(np.linalg.norm(to_goal, axis=1) - flown, 0.0)
+        return np.sqrt(arrive_speed**2 + 2.0 * self.cfg.brake * left)
+
     def _trace(self, q: np.ndarray, movers: np.ndarray | None = None, pace: np.ndarray | None = None,
                ahead: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The descent path from points ``q`` (N, 2): its points (N, J + 1, 2) and step headings (N, J, 2);
@@ -320,8 +327,7 @@ class ExpertPilot:
             speed = self._turn_speed(vel_xy, speed_now, dirs, ahead)
         if arrive_speed is not None:  # stop at the goal: v^2 = v_a^2 + 2 a d over the distance left once the
             # command takes hold (the lead's worth of flight at the present speed is gone by then)
-            left = np.maximum(np.linalg.norm(goal_xy - pos_xy, axis=1) - ahead * speed_now, 0.0)
-            speed = np.minimum(speed, np.sqrt(arrive_speed**2 + 2.0 * c.brake * left))
+            speed = np.minimum(speed, self._stop_cap(arrive_speed, goal_xy - pos_xy, ahead * speed_now))
         k = np.clip(np.round(c.carrot_time * np.maximum(speed, speed_now) / c.step).astype(np.int64),
                     1, c.trace_steps)
         d = pts[np.arange(n), k] - pos_xy
@@ -426,8 +432,7 @@ class ExpertPilot:
         cross = np.einsum("nk,nk->n", pos_xy - paths.pts[env, near], normal)
         speed = paths.speed[env, k]
         if arrive_speed is not None:  # stop at the goal, as the trace law does
-            left = np.maximum(np.linalg.norm(goal - pos_xy, axis=1) - ahead * speed_now, 0.0)
-            speed = np.minimum(speed, np.sqrt(arrive_speed**2 + 2.0 * c.brake * left))
+            speed = np.minimum(speed, self._stop_cap(arrive_speed, goal - pos_xy, ahead * speed_now))
         return speed[:, None] * tangent - c.k_cross * cross[:, None] * normal
 
     # ------------------------------------------------------------------------------------------ mintime law
@@ -470,9 +475,7 @@ class ExpertPilot:
         if arrive_speed is not None:  # stop at the goal, as the other laws do (the drone then falls behind its
             # plan and the track law takes over)
             speed = np.linalg.norm(cmd, axis=1)
-            left = np.maximum(np.linalg.norm(self.goal_xy - pos_xy, axis=1) - d[:, 0] * np.linalg.norm(vel_xy, axis=1),
-                              0.0)
-            cap = np.sqrt(arrive_speed**2 + 2.0 * c.brake * left)
+            cap = self._stop_cap(arrive_speed, self.goal_xy - pos_xy, d[:, 0] * np.linalg.norm(vel_xy, axis=1))
             cmd *= np.minimum(1.0, cap / np.maximum(speed, 1e-9))[:, None]
         off_plan = ~fl.live
         if off_plan.any():
