@@ -176,7 +176,8 @@ def test_expert_refuses_to_fly_before_reset() -> None:
                                                      (ExpertConfig, "law", "fast"), (ExpertConfig, "decel", 0.0),
                                                      (ExpertConfig, "path_points", 0),
                                                      (ImitationConfig, "beta_decay", 1.5),
-                                                     (ImitationConfig, "critic_warmup", -1)])
+                                                     (ImitationConfig, "critic_warmup", -1),
+                                                     (ImitationConfig, "final_fit_steps", -1)])
 def test_configs_reject_bad_values(cls: type, field: str, value: object) -> None:
     with pytest.raises(ConfigError, match=field):
         cls(**{field: value})
@@ -236,6 +237,31 @@ def test_dagger_teaches_a_policy_that_flies_unseen_worlds() -> None:
     taught = success(PolicyPilot(actor, loc, scale, env_cfg, ppo_cfg))
     assert untrained == 0.0
     assert taught >= 0.3, f"student success {taught}"  # measured: 0.5 on 16 episodes after these 32k frames
+
+
+def test_dagger_final_fit_settles_the_student_on_all_labels() -> None:
+    """``final_fit_steps``: after the last round the student is fitted on the whole aggregate with an annealed
+    rate; its error on those labels ends below what the rounds' constant rate leaves (without it: no final fit)."""
+    from torchrl.data import Bounded
+
+    from drone_nav.rl.imitation import dagger
+    from drone_nav.rl.models import make_actor
+    from drone_nav.rl.ppo import RunningStats
+
+    env_cfg = EnvConfig(obs_mode="ranger", n_rays=16, max_episode_steps=300)
+    ppo_cfg = PPOConfig(num_envs=8, frames_per_batch=800, minibatch_size=400, total_frames=800, seed=5)
+    source = MixedWorlds(WorldConfig(), ("random", "cluster"), 6, 12)
+    logs = {}
+    for steps in (0, 300):
+        torch.manual_seed(0)
+        actor = make_actor(ppo_cfg, env_cfg.obs_dim, Bounded(low=-1.0, high=1.0, shape=(2,), dtype=torch.float32))
+        icfg = ImitationConfig(iterations=3, steps_per_iteration=100, fit_steps=60, minibatch_size=512, lr=3e-3,
+                               eval_every=0, final_fit_steps=steps)
+        logs[steps] = dagger(source, env_cfg, ppo_cfg, icfg, ExpertConfig(speed=5.0, law="trace"), actor,
+                             RunningStats(env_cfg.obs_dim), progress=False).rounds[-1]
+    assert math.isnan(logs[0]["final_loss"]) and logs[0]["fit_s"] < logs[300]["fit_s"]
+    assert logs[300]["loss"] == logs[0]["loss"]  # the same rounds before the final fit
+    assert logs[300]["final_loss"] < 0.85 * logs[0]["loss"], logs  # measured: 0.74x
 
 
 def test_train_with_an_imitation_preset(tmp_path: Path) -> None:

@@ -211,6 +211,10 @@ class ImitationConfig:
     1 + dodge_weight * (1 - cos a) / 2 in the fit, a the angle between the expert's command and the goal
     direction (1 flying straight at the goal, 1 + dodge_weight braking or reversing). Most states are easy
     cruising; the few where the teacher dodges decide collisions (0: every label counts the same)."""
+    final_fit_steps: int = 0
+    """After the last round's fit, this many more gradient steps on all the labels gathered, with the learning
+    rate annealed from ``lr`` to 0 (cosine): the rounds' constant rate leaves the student where its last
+    minibatches pushed it; an annealed fit settles it on the whole aggregate (0: none)."""
 
     def __post_init__(self) -> None:
         base.positive_int(self, "iterations", "steps_per_iteration", "fit_steps", "minibatch_size", "max_samples")
@@ -219,6 +223,8 @@ class ImitationConfig:
         base.in_range(self, "beta_decay", 0.0, 1.0)
         base.positive(self, "lr", "ppo_std")
         base.non_negative(self, "dodge_weight")
+        if not (isinstance(self.final_fit_steps, int) and self.final_fit_steps >= 0):
+            raise base.ConfigError(self, "final_fit_steps", f"needs an integer >= 0, got {self.final_fit_steps!r}")
         if self.critic_warmup < 0:
             raise base.ConfigError(self, "critic_warmup", f"must be >= 0, got {self.critic_warmup}")
 

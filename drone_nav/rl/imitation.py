@@ -31,6 +31,7 @@ from drone_nav.config.preset import imitation_configs
 from drone_nav.envs.core import NavCore, WorldSource
 from drone_nav.expert import ExpertPilot
 from drone_nav.rl.evaluate import EvalResult, evaluate
+from drone_nav.rl.models import mean_net
 from drone_nav.rl.policy import PolicyPilot
 from drone_nav.rl.ppo import RunningStats, iteration_seed
 from drone_nav.rl.run import RunDir
@@ -44,17 +45,34 @@ class DaggerLog:
     rounds: list[dict[str, float]] = field(default_factory=list)
 
 
-def _mean_net(actor: torch.nn.Module) -> torch.nn.Module:
-    """The MLP that gives the actor's mean action ("loc")."""
-    return actor[0].module[0]  # type: ignore[index]
-
-
 def dodge_weights(obs: torch.Tensor, act: torch.Tensor, dodge_weight: float) -> torch.Tensor:
     """(M,) label weights 1 + dodge_weight * (1 - cos a) / 2, a the angle between the expert's command ``act``
     (M, 2) and the goal direction, the first two entries of the raw observation ``obs`` (goal - pos)."""
     g = obs[:, :2]
     cos = (g * act).sum(-1) / (g.norm(dim=-1) * act.norm(dim=-1)).clamp_min(1e-6)
     return 1.0 + dodge_weight * (1.0 - cos.clamp(-1.0, 1.0)) / 2.0
+
+
+def _fit(net: torch.nn.Module, opt: torch.optim.Optimizer, x: torch.Tensor, y: torch.Tensor, w: torch.Tensor | None,
+         steps: int, minibatch: int, gen: torch.Generator,
+         schedule: torch.optim.lr_scheduler.LRScheduler | None = None) -> list[float]:
+    """``steps`` Adam steps of the (``w``-weighted) squared error of ``net(x)`` against ``y`` on minibatches
+    drawn with replacement; ``schedule`` (if given) steps after each. Returns the losses."""
+    losses = []
+    for _ in range(steps):
+        b = torch.randint(len(x), (min(minibatch, len(x)),), generator=gen)
+        if w is not None:
+            wb = w[b]
+            loss = ((net(x[b]) - y[b]).square().mean(-1) * wb).sum() / wb.sum()
+        else:
+            loss = torch.nn.functional.mse_loss(net(x[b]), y[b])
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        if schedule is not None:
+            schedule.step()
+        losses.append(float(loss.detach()))
+    return losses
 
 
 def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, icfg: ImitationConfig,
@@ -75,7 +93,7 @@ def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, i
     expert = ExpertPilot(expert_cfg)
     rng = np.random.default_rng(iteration_seed(seed, 0, 8))
     gen = torch.Generator().manual_seed(iteration_seed(seed, 0, 9))
-    net = _mean_net(actor)
+    net = mean_net(actor)
     opt = torch.optim.Adam(net.parameters(), lr=icfg.lr)
     d = env_cfg.obs_dim
     cap = min(icfg.max_samples, icfg.iterations * icfg.steps_per_iteration * n)
@@ -128,19 +146,15 @@ def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, i
         t_collect = time.perf_counter() - t0
         # ---- fit the mean action to every label so far
         t1 = time.perf_counter()
-        losses = []
+        last = k == icfg.iterations - 1
         x_all, y_all, w_all = buf_obs[:size], buf_act[:size], buf_w[:size]
-        for _ in range(icfg.fit_steps):
-            b = torch.randint(size, (min(icfg.minibatch_size, size),), generator=gen)
-            if icfg.dodge_weight > 0:
-                w = w_all[b]
-                loss = ((net(x_all[b]) - y_all[b]).square().mean(-1) * w).sum() / w.sum()
-            else:
-                loss = torch.nn.functional.mse_loss(net(x_all[b]), y_all[b])
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            losses.append(float(loss.detach()))
+        losses = _fit(net, opt, x_all, y_all, w_all if icfg.dodge_weight > 0 else None, icfg.fit_steps,
+                      icfg.minibatch_size, gen)
+        final_losses = []
+        if last and icfg.final_fit_steps:
+            anneal = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=icfg.final_fit_steps, eta_min=0.0)
+            final_losses = _fit(net, opt, x_all, y_all, w_all if icfg.dodge_weight > 0 else None,
+                                icfg.final_fit_steps, icfg.minibatch_size, gen, anneal)
         t_fit = time.perf_counter() - t1
         frames += m
         wall += t_collect + t_fit
@@ -148,11 +162,11 @@ def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, i
         row: dict[str, float] = {
             "round": k, "frames": frames, "time_s": round(wall, 3), "beta": beta, "samples": size,
             "loss": float(np.mean(losses[-max(1, len(losses) // 4):])),  # the round's last quarter
+            "final_loss": float(np.mean(final_losses[-max(1, len(final_losses) // 4):])) if final_losses else math.nan,
             "flown_success": float(np.mean(out == task.ARRIVED)) if out.size else math.nan,
             "flown_collision": float(np.mean(out == task.COLLISION)) if out.size else math.nan,
             "flown_cylinders": float(np.mean(cylinders)) if cylinders else math.nan,
             "collect_s": round(t_collect, 3), "fit_s": round(t_fit, 3)}
-        last = k == icfg.iterations - 1
         if eval_core is not None and (last or (icfg.eval_every and (k + 1) % icfg.eval_every == 0)):
             ev: EvalResult = evaluate(eval_core, PolicyPilot(actor, loc, scale, env_cfg, ppo_cfg),
                                       seed=ppo_cfg.eval_seed)

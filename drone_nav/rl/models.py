@@ -64,6 +64,11 @@ def make_actor(cfg: PPOConfig, obs_dim: int, action_spec: TensorSpec) -> Probabi
                               distribution_kwargs=dist_kwargs, return_log_prob=True)
 
 
+def mean_net(actor: ProbabilisticActor) -> nn.Module:
+    """The actor's MLP that gives its mean action ("loc"), without the Gaussian head."""
+    return actor.module[0].module[0]  # type: ignore[index]
+
+
 def make_critic(cfg: PPOConfig, obs_dim: int) -> ValueOperator:
     """The state-value network: reads "observation", writes "state_value" (N, 1)."""
     return ValueOperator(_mlp(cfg, obs_dim, 1, 1.0), in_keys=["observation"])
