@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import csv
 import json
 import math
@@ -50,12 +51,13 @@ def test_smoke_run_writes_outputs(tiny: Path, tmp_path: Path) -> None:
     assert list((run / "tb").glob("events.out.tfevents.*"))  # TensorBoard scalars
 
 
-@pytest.mark.parametrize("correlation", [0.0, 0.2])
-def test_resume_is_exact(tmp_path: Path, correlation: float) -> None:
+@pytest.mark.parametrize("extra", ["noise_correlation = 0.0", "noise_correlation = 0.2", "anchor_coef = 5.0"])
+def test_resume_is_exact(tmp_path: Path, extra: str) -> None:
     """Stopped after one iteration and resumed, a run ends where an uninterrupted one does (with white and
-    with correlated exploration noise, which restarts from the reseeded generator at every batch)."""
+    with correlated exploration noise, which restarts from the reseeded generator at every batch, and with an
+    anchor, which the checkpoint carries)."""
     tiny = tmp_path / "tiny.toml"
-    tiny.write_text(TINY + f"noise_correlation = {correlation}\n")
+    tiny.write_text(TINY + extra + "\n")
     straight, split = tmp_path / "straight", tmp_path / "split"
     main(["--preset-file", str(tiny), "--run-dir", str(straight), "--no-progress"])
     main(["--preset-file", str(tiny), "--run-dir", str(split), "--no-progress", "--stop-after", "1"])
@@ -72,6 +74,36 @@ def test_resume_is_exact(tmp_path: Path, correlation: float) -> None:
     assert len(ra) == len(rb) == 2
     for x, y in zip(ra, rb, strict=True):
         assert {k: v for k, v in x.items() if k not in TIMING} == {k: v for k, v in y.items() if k not in TIMING}
+
+
+def test_anchor_holds_the_policy_near_where_ppo_began(tmp_path: Path) -> None:
+    """``anchor_coef``: the anchor is the actor PPO started from (here the run's initial actor), the checkpoint
+    carries it, and it holds the trained policy's mean action far nearer to it than PPO alone leaves it."""
+    from drone_nav.config.preset import env_config_from_dict
+    from drone_nav.rl.loop import make_learner
+    from drone_nav.rl.models import mean_net
+
+    final = {}
+    for coef in (0.0, 50.0):
+        p = tmp_path / f"p{coef}.toml"
+        p.write_text(tiny_preset(epochs=4) + f"anchor_coef = {coef}\nlr = 0.003\n")
+        main(["--preset-file", str(p), "--run-dir", str(tmp_path / f"r{coef}"), "--no-progress"])
+        final[coef] = load_checkpoint(tmp_path / f"r{coef}" / "checkpoints" / "latest.pt")
+    assert "anchor" not in final[0.0]
+    cfg = PPOConfig.from_dict(final[50.0]["config"]["ppo"])
+    torch.manual_seed(cfg.seed)
+    start = mean_net(make_learner(cfg, env_config_from_dict(final[50.0]["config"]["env"]).obs_dim).actor)
+    for k, v in start.state_dict().items():
+        assert torch.equal(final[50.0]["anchor"][k], v), k
+    x = torch.randn(512, start[0].in_features, generator=torch.Generator().manual_seed(0))
+    drift = {}
+    for coef, ck in final.items():
+        net = copy.deepcopy(start)
+        net.load_state_dict({k[len("module.0.module.0."):]: v for k, v in ck["actor"].items()
+                             if k.startswith("module.0.module.0.")})
+        with torch.no_grad():
+            drift[coef] = float((net(x) - start(x)).square().mean())
+    assert drift[50.0] < 0.2 * drift[0.0], drift
 
 
 def test_evaluation_in_a_worker_process_gives_the_same_run(tmp_path: Path) -> None:

@@ -78,6 +78,11 @@ class PPOConfig:
     Ray workers each worker's noise runs on across batches instead of restarting."""
     entropy_coef: float = 0.0
     """Weight of the entropy bonus in the loss (-)."""
+    anchor_coef: float = 0.0
+    """Weight of an anchor to the policy PPO starts from, in the loss (-): anchor_coef x the mean squared
+    difference (action units) between the actor's mean action and that of a frozen copy of the actor taken when
+    PPO begins (after DAgger, or from ``--init-from``), on each minibatch's observations. Fine-tuning an imitated
+    policy with PPO otherwise trades its caution for speed and collides (train/README.md); 0: no anchor."""
     critic_coef: float = 0.5
     """Weight of the critic's squared error (Eq. 14) in the loss (-)."""
     max_grad_norm: float = 0.5
@@ -108,7 +113,7 @@ class PPOConfig:
         base.in_range(self, "clip_epsilon", 1e-6, 1.0)
         base.in_range(self, "gamma", 0.0, 1.0)
         base.in_range(self, "gae_lambda", 0.0, 1.0)
-        base.non_negative(self, "entropy_coef", "critic_coef", "noise_correlation")
+        base.non_negative(self, "entropy_coef", "critic_coef", "noise_correlation", "anchor_coef")
         if self.noise_correlation > 0 and self.distribution != "normal":
             raise base.ConfigError(self, "noise_correlation", f"needs distribution 'normal', got {self.distribution!r}")
         if not (isinstance(self.max_grad_norm, (int, float)) and self.max_grad_norm > 0
@@ -170,7 +175,7 @@ class PPOConfig:
         merged.update(d)
         merged["hidden"] = tuple(merged["hidden"])
         for f in ("max_grad_norm", "lr", "init_std", "clip_epsilon", "gamma", "gae_lambda", "entropy_coef",
-                  "critic_coef", "noise_correlation"):
+                  "critic_coef", "noise_correlation", "anchor_coef"):
             if isinstance(merged[f], int) and not isinstance(merged[f], bool):
                 merged[f] = float(merged[f])
         return cls(**merged)

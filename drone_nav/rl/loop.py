@@ -18,6 +18,7 @@ exactly what an uninterrupted run does. Run files are :mod:`drone_nav.rl.run`'s 
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import os
@@ -51,7 +52,7 @@ from drone_nav.rl.checkpoint import fits, load_checkpoint, world_description
 from drone_nav.rl.collection import LocalCollection, RayCollection, RayOptions, WorkerLostError
 from drone_nav.rl.evalproc import EvalProcess
 from drone_nav.rl.evaluate import EvalResult, timed_evaluate
-from drone_nav.rl.models import make_actor, make_critic
+from drone_nav.rl.models import make_actor, make_critic, mean_net
 from drone_nav.rl.policy import PolicyPilot
 from drone_nav.rl.run import RunDir
 from drone_nav.world import default_world
@@ -94,6 +95,16 @@ class Learner:
     optimizer: torch.optim.Adam
     buffer: ReplayBuffer
     stats: ppo.RunningStats | None
+    anchor: torch.nn.Module | None = None
+    """A frozen copy of the actor's mean network as PPO began (``PPOConfig.anchor_coef`` > 0), else None."""
+
+
+def set_anchor(learner: Learner, state: dict[str, torch.Tensor] | None = None) -> None:
+    """Freeze a copy of the actor's mean network as the anchor (``state``: a checkpoint's anchor instead)."""
+    anchor = copy.deepcopy(mean_net(learner.actor))
+    if state is not None:
+        anchor.load_state_dict(state)
+    learner.anchor = anchor.requires_grad_(False)
 
 
 @dataclass
@@ -146,6 +157,10 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
             config["critic_warmup"] = warm
     if ckpt is not None:
         hist = restore(run.checkpoints / "latest.pt", ckpt, learner)
+        if cfg.anchor_coef > 0 and "anchor" in ckpt:  # a resumed run keeps the anchor it started PPO with
+            set_anchor(learner, ckpt["anchor"])
+        elif cfg.anchor_coef > 0 and hist.iteration > 0:
+            raise ConfigError(cfg, "anchor_coef", "the resumed checkpoint has no anchor (its PPO ran without one)")
     if opts.ray is not None:
         collection: LocalCollection | RayCollection = RayCollection(
             config["world_source"], config["env"], cfg, learner.actor, opts.ray, config.get("controller"))
@@ -173,6 +188,8 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
         dagger_summary = dagger_phase(run, world, env_cfg, cfg, config["imitation"], learner.actor, learner.stats,
                                       eval_core, opts.progress, collection, state, hist)
 
+    if cfg.anchor_coef > 0 and learner.anchor is None:  # the policy PPO starts from (DAgger's, --init-from's)
+        set_anchor(learner)
     warmup = int(config.get("critic_warmup", 0))  # PPO iterations that train only the critic (after DAgger)
     freeze_stats = bool(config.get("freeze_obs_stats"))
     start, last, last_eval = hist.iteration, hist.iteration, None
@@ -295,14 +312,21 @@ def update(learner: Learner, cfg: PPOConfig, data: TensorDictBase, it: int,
     keys = [*learner.loss_fn.in_keys, "advantage", "value_target", "state_value"]
     learner.buffer.extend(data.select(*keys, strict=False).reshape(-1))
     logs: dict[str, list[float]] = {"loss_objective": [], "loss_critic": [], "loss_entropy": [], "entropy": []}
+    if learner.anchor is not None:
+        logs["loss_anchor"] = []
     for _ in range(cfg.epochs * cfg.minibatches):
-        out = learner.loss_fn(learner.buffer.sample())
+        mb = learner.buffer.sample()
+        out = learner.loss_fn(mb)
         if critic_only:
             loss = out["loss_critic"]
         else:
             loss = out["loss_objective"] + out["loss_critic"]
             if "loss_entropy" in out.keys():  # noqa: SIM118 -- TensorDict membership
                 loss = loss + out["loss_entropy"]
+            if learner.anchor is not None:
+                obs = mb["observation"]
+                out["loss_anchor"] = (mean_net(learner.actor)(obs) - learner.anchor(obs)).square().mean()
+                loss = loss + cfg.anchor_coef * out["loss_anchor"]
         learner.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         if math.isfinite(cfg.max_grad_norm):
@@ -390,6 +414,7 @@ def checkpoint_state(config: dict[str, Any], shown: World, learner: Learner, his
             "optimizer": learner.optimizer.state_dict(),
             "obs_stats": learner.stats.state_dict() if learner.stats else {},
             "rng": torch.get_rng_state() if rng is None else rng,
+            **({"anchor": learner.anchor.state_dict()} if learner.anchor is not None else {}),
             "history": {"returns": torch.tensor(hist.returns, dtype=torch.float64),
                         "best_success": hist.best_success, "best_time": hist.best_time, "solved_s": hist.solved_s}}
 

@@ -25,7 +25,7 @@ from drone_nav.usage import check_output_dir
 
 METRIC_FIELDS = ["iteration", "frames", "time_s", "fps", "collect_s", "update_s", "eval_s", "episodes", "return_mean",
                  "success", "collision", "out_of_bounds", "timeout", "world_cylinders", "loss_objective",
-                 "loss_critic", "loss_entropy", "entropy", "lr", "action_std",
+                 "loss_critic", "loss_entropy", "entropy", "loss_anchor", "lr", "action_std",
                  *[f"reward/{k}" for k in task.REWARD_TERMS],
                  "eval_success", "eval_collision", "eval_timeout", "eval_return", "eval_time_to_goal",
                  "broadcast_s", "transfer_s", "worker_collect_s", "policy_lag"]
