@@ -132,6 +132,8 @@ def test_bad_values_are_refused() -> None:
         EnvConfig(spread_starts=1.5)
     with pytest.raises(ConfigError, match="geodesic_margin"):
         EnvConfig(geodesic_margin=-1.0)
+    with pytest.raises(ConfigError, match="obs_guide"):
+        EnvConfig(obs_guide="yes")  # type: ignore[arg-type]
 
 
 def test_training_with_spread_starts_records_its_drone_and_evaluates_from_the_start(tmp_path: Path) -> None:
@@ -171,3 +173,48 @@ def test_training_with_spread_starts_records_its_drone_and_evaluates_from_the_st
     save_checkpoint(old, state)
     doc = eval_main(["--checkpoint", str(old), "--episodes", "2"])
     assert doc["meta"]["controller"] == ControllerConfig.from_dict(None).to_dict()
+
+
+# ------------------------------------------------------------------------------------- the guide observation
+def _fly(core: NavCore, command: object, steps: int = 600) -> int:
+    """Fly one drone with ``command(core, obs)`` (action units) until its episode ends; the outcome code."""
+    obs = core.reset()
+    for _ in range(steps):
+        obs, _, _, code = core.step(command(core, obs))
+        if code[0] != task.RUNNING:
+            return int(code[0])
+    return task.TIMEOUT
+
+
+def test_guide_leads_round_a_wall_where_flying_at_the_goal_collides() -> None:
+    """``obs_guide``: the direction the map's way to the goal takes. Before a wall with a gap 4 m to one side it
+    points towards the gap, not at the goal; following it alone at 3 m/s arrives, flying straight at the goal
+    hits the wall."""
+    cfg = EnvConfig(obs_guide=True, max_episode_steps=600, geodesic_margin=0.6, geodesic_weight=3.0)
+    world = _world(_wall(gap_y=4.0))
+    core = NavCore(world, 1, env_cfg=cfg, seed=0)
+    guide = core.reset()[0, -2:]
+    assert np.linalg.norm(guide) == pytest.approx(1.0, abs=1e-5)
+    assert guide[1] > 0.3 and guide[0] > 0.3  # up towards the gap at (5, 4), still forwards
+    speed = 3.0 / cfg.max_command_speed
+    assert _fly(core, lambda c, o: speed * o[:, -2:]) == task.ARRIVED
+    straight = lambda c, o: speed * o[:, :2] / np.linalg.norm(o[:, :2], axis=1, keepdims=True)  # noqa: E731
+    assert _fly(core, straight) == task.COLLISION
+
+
+def test_guide_is_appended_last_and_follows_each_environments_world() -> None:
+    """The guide adds two entries after everything else (rays, range history); the rest is unchanged; every
+    environment reads its own world's field (two worlds with their gaps on opposite sides)."""
+    from drone_nav.envs.sources import WorldList
+
+    worlds = (_world(_wall(gap_y=4.0)), _world(_wall(gap_y=-4.0)))
+    base = EnvConfig(obs_mode="ranger", n_rays=8, ray_history=1)
+    with_guide = dataclasses.replace(base, obs_guide=True)
+    assert with_guide.obs_dim == base.obs_dim + 2
+    a = NavCore(WorldList(worlds), 16, env_cfg=base, seed=3).reset()
+    core = NavCore(WorldList(worlds), 16, env_cfg=with_guide, seed=3)
+    b = core.reset()
+    np.testing.assert_array_equal(a, b[:, :-2])
+    up = np.array([w is worlds[0] for w in core.worlds])
+    assert 0 < up.sum() < 16  # both worlds drawn
+    assert np.all(b[up, -1] > 0.3) and np.all(b[~up, -1] < -0.3)

@@ -132,6 +132,12 @@ class EnvConfig:
     """Ranger mode: also observe how each range changed over the last ``ray_history`` intervals of
     ``history_stride`` control steps (range now minus range then, per ray and interval), so that a moving
     obstacle's motion is observable (one scan alone cannot tell a moving post from a still one)."""
+    obs_guide: bool = False
+    """Also observe the map's way to the goal: the unit direction (x, y) in which the world's geodesic distance
+    field (the one of ``progress_distance = 'geodesic'``: ``geodesic_margin``, ``geodesic_weight``) falls
+    fastest at the drone, appended last (2 values; (0, 0) where it is flat). What a global planner on a known
+    map hands a local policy: which way round the obstacles ahead leads to the goal, beyond what the rays see.
+    Needs a collision-free way from the start in every world (the field is computed once per world)."""
     history_stride: int = 5
     """Control steps per history interval (5 = 0.1 s at 50 Hz)."""
     arrive_speed: float | None = None
@@ -193,6 +199,8 @@ class EnvConfig:
             raise base.ConfigError(self, "ray_history", f"needs an integer >= 0, got {self.ray_history!r}")
         if self.ray_history and self.obs_mode != "ranger":
             raise base.ConfigError(self, "ray_history", "needs obs_mode 'ranger' (the paper observation has no rays)")
+        if not isinstance(self.obs_guide, bool):
+            raise base.ConfigError(self, "obs_guide", f"must be true or false, got {self.obs_guide!r}")
         if self.altitude is not None:
             base.positive(self, "altitude")
         if self.arrive_speed is not None:
@@ -211,9 +219,9 @@ class EnvConfig:
     @property
     def uses_geodesic(self) -> bool:
         """Whether the env needs the geodesic distance field of its worlds."""
-        return self.progress_distance == "geodesic" or self.spread_starts > 0
+        return self.progress_distance == "geodesic" or self.spread_starts > 0 or self.obs_guide
 
     @property
     def obs_dim(self) -> int:
         """Observation size."""
-        return 4 + (self.n_rays * (1 + self.ray_history) if self.obs_mode == "ranger" else 0)
+        return 4 + (self.n_rays * (1 + self.ray_history) if self.obs_mode == "ranger" else 0) + 2 * self.obs_guide

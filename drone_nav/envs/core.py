@@ -38,6 +38,16 @@ class ActionError(ValueError):
     """An action is NaN, infinite or of the wrong shape."""
 
 
+GUIDE_RADIUS = 0.5
+"""m: how far out the ``obs_guide`` direction compares the geodesic field."""
+GUIDE_HEADINGS = 32
+"""Headings the ``obs_guide`` direction compares."""
+GUIDE_SOFTNESS = 0.05
+"""m: temperature of the soft minimum over those headings' field values."""
+_GUIDE_DIRS = np.stack([np.cos(2 * np.pi * np.arange(GUIDE_HEADINGS) / GUIDE_HEADINGS),
+                        np.sin(2 * np.pi * np.arange(GUIDE_HEADINGS) / GUIDE_HEADINGS)], axis=1)
+
+
 class NavCore:
     """N environments of the paper's task stepped together (all arrays have leading dimension N)."""
 
@@ -305,14 +315,31 @@ class NavCore:
         cfg = self.env_cfg
         ranges = self.ranges() if cfg.obs_mode == "ranger" else None
         obs = task.observation(cfg, self.sim.pos, self.sim.vel, self.goal, ranges)
-        if not self._scans.shape[1]:
-            return obs
-        if fresh is not None:
-            self._scans[fresh] = ranges[fresh, None, :]  # type: ignore[index]
-        # _scans[:, k - 1] is the scan of k steps ago (pushed after each step's observation).
-        then = self._scans[:, cfg.history_stride - 1::cfg.history_stride]  # (N, ray_history, n_rays)
-        change = ranges[:, None, :] - then  # type: ignore[index]
-        return np.concatenate([obs, change.reshape(len(obs), -1)], axis=1).astype(np.float32)
+        parts = [obs]
+        if self._scans.shape[1]:
+            if fresh is not None:
+                self._scans[fresh] = ranges[fresh, None, :]  # type: ignore[index]
+            # _scans[:, k - 1] is the scan of k steps ago (pushed after each step's observation).
+            then = self._scans[:, cfg.history_stride - 1::cfg.history_stride]  # (N, ray_history, n_rays)
+            parts.append((ranges[:, None, :] - then).reshape(len(obs), -1))  # type: ignore[index]
+        if cfg.obs_guide:
+            parts.append(self.guide())
+        return obs if len(parts) == 1 else np.concatenate(parts, axis=1).astype(np.float32)
+
+    def guide(self) -> np.ndarray:
+        """(N, 2) the ``obs_guide`` observation: the unit direction in which each environment's geodesic field falls
+        fastest from its drone, found among :data:`GUIDE_HEADINGS` headings :data:`GUIDE_RADIUS` m out (a soft
+        minimum over them, temperature :data:`GUIDE_SOFTNESS` m, so that it turns smoothly; the 8-connected grid
+        distance's own gradient only points in 16 directions); (0, 0) where the field is flat."""
+        assert self._geo is not None
+        n, k = self.nsim, len(_GUIDE_DIRS)
+        xy = self.sim.pos[:, None, :2] + GUIDE_RADIUS * _GUIDE_DIRS[None]  # (N, K, 2)
+        f = self._geo.lookup(np.repeat(np.arange(n), k), xy.reshape(-1, 2)).reshape(n, k)
+        w = np.exp(-(f - f.min(axis=1, keepdims=True)) / GUIDE_SOFTNESS)
+        g = w @ _GUIDE_DIRS
+        norm = np.linalg.norm(g, axis=1, keepdims=True)
+        flat = np.ptp(f, axis=1, keepdims=True) < 1e-9
+        return np.where(flat | (norm < 1e-9), 0.0, g / np.maximum(norm, 1e-9)).astype(np.float32)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray], np.ndarray]:
         """Apply actions (N, 2) in [-1, 1] (clipped) for one control period.
