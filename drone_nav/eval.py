@@ -409,6 +409,9 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     solvable = [is_solvable(w, footprint) for w in worlds]
     for w, ok in zip(worlds, solvable, strict=True):
         if not ok:
+            if env_cfg.obs_guide:
+                raise UsageError("--checkpoint", f"the policy observes the map's way to the goal (EnvConfig.obs_guide) "
+                                 f"and world {w.name!r} has none for the drone's {footprint:.3g} m footprint")
             if args.baseline == "pid":
                 raise UsageError("--baseline", f"pid: world {w.name!r} has no collision-free path from start to goal "
                                  f"for the drone's {footprint:.3g} m footprint, so the planner has nothing to track")

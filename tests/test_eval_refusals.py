@@ -97,6 +97,25 @@ def test_unsolvable_world_is_said_once_and_pid_refuses(tmp_path: Path, capsys: p
     assert ok["worlds"][0]["solvable"] is True
 
 
+def test_guided_policy_trains_and_refuses_a_world_without_a_way(tmp_path: Path,
+                                                               capsys: pytest.CaptureFixture[str]) -> None:
+    """A policy that observes the map's way to the goal (``obs_guide``) trains and flies the default world, and
+    is refused, naming the checkpoint and the world, where there is no way (it cannot be given a direction)."""
+    from conftest import tiny_preset
+
+    from drone_nav.train import main as train_main
+
+    preset = tmp_path / "guided.toml"
+    guided = '[env]\nobs_mode = "ranger"\nobs_guide = true\n'
+    preset.write_text(tiny_preset(total_frames=160).replace("[env]\n", guided))
+    train_main(["--preset-file", str(preset), "--run-dir", str(tmp_path / "run"), "--no-progress"])
+    ckpt = str(tmp_path / "run" / "checkpoints" / "latest.pt")
+    doc = eval_main(["--checkpoint", ckpt, "--episodes", "1", "--max-steps", "5"])
+    assert doc["meta"]["env"]["obs_guide"] is True and doc["worlds"][0]["episodes"] == 1
+    e = _refused(capsys, "--checkpoint", ckpt, "--layout", str(_wall(tmp_path / "wall.txt")), "--episodes", "1")
+    assert "--checkpoint: the policy observes the map's way to the goal" in e and "'wall'" in e
+
+
 def test_start_noise_inside_the_arena_is_accepted() -> None:
     doc = eval_main(["--baseline", "pid", "--episodes", "2", "--max-steps", "5", "--start-noise", "1.0"])
     assert doc["meta"]["env"]["start_noise"] == 1.0
