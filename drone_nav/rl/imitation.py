@@ -147,14 +147,13 @@ def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, i
         # ---- fit the mean action to every label so far
         t1 = time.perf_counter()
         last = k == icfg.iterations - 1
-        x_all, y_all, w_all = buf_obs[:size], buf_act[:size], buf_w[:size]
-        losses = _fit(net, opt, x_all, y_all, w_all if icfg.dodge_weight > 0 else None, icfg.fit_steps,
-                      icfg.minibatch_size, gen)
+        x_all, y_all = buf_obs[:size], buf_act[:size]
+        w_all = buf_w[:size] if icfg.dodge_weight > 0 else None
+        losses = _fit(net, opt, x_all, y_all, w_all, icfg.fit_steps, icfg.minibatch_size, gen)
         final_losses = []
         if last and icfg.final_fit_steps:
             anneal = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=icfg.final_fit_steps, eta_min=0.0)
-            final_losses = _fit(net, opt, x_all, y_all, w_all if icfg.dodge_weight > 0 else None,
-                                icfg.final_fit_steps, icfg.minibatch_size, gen, anneal)
+            final_losses = _fit(net, opt, x_all, y_all, w_all, icfg.final_fit_steps, icfg.minibatch_size, gen, anneal)
         t_fit = time.perf_counter() - t1
         frames += m
         wall += t_collect + t_fit
