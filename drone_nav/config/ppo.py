@@ -34,6 +34,13 @@ class PPOConfig:
     total_frames: int = 10_000_000
     """Training budget, frames (Table 2 "max steps"); rounded down to whole iterations. 0 (no PPO) is
     allowed only after DAgger (a preset's ``[imitation]`` table)."""
+    frames_after_solve: int = 0
+    """Train at least this many frames past the first evaluation with success >= ``solve_success``: the budget
+    grows beyond total_frames to (frames at that evaluation + this), rounded up to whole iterations; 0 = off.
+    A specialist first finds the way, then gets faster for ~2.5 M frames (train/README.md); a fixed budget
+    cuts short the worlds it solves late. Needs ``anneal_lr = false`` (the end is not known in advance)."""
+    solve_success: float = 0.95
+    """Deterministic evaluation success that counts as solved for ``frames_after_solve`` (fraction)."""
     epochs: int = 4
     """Passes over each batch per iteration (Table 2 "parameter update times per iteration")."""
     minibatch_size: int = 6_400
@@ -108,7 +115,13 @@ class PPOConfig:
     def __post_init__(self) -> None:
         base.positive_int(self, "num_envs", "frames_per_batch", "epochs", "minibatch_size", "eval_episodes",
                           "torch_threads")
-        base.non_negative_int(self, "seed", "eval_every", "eval_seed", "env_threads")
+        base.non_negative_int(self, "seed", "eval_every", "eval_seed", "env_threads", "frames_after_solve")
+        base.in_range(self, "solve_success", 0.0, 1.0)
+        if self.frames_after_solve and self.anneal_lr:
+            raise base.ConfigError(self, "frames_after_solve", "cannot grow the budget of a run whose learning rate "
+                                   "anneals to 0 at total_frames (anneal_lr = true)")
+        if self.frames_after_solve and not self.eval_every:
+            raise base.ConfigError(self, "frames_after_solve", "needs evaluations to find the solve (eval_every > 0)")
         base.positive(self, "lr", "init_std")
         base.in_range(self, "clip_epsilon", 1e-6, 1.0)
         base.in_range(self, "gamma", 0.0, 1.0)
@@ -147,6 +160,13 @@ class PPOConfig:
     def iterations(self) -> int:
         """Training iterations (whole batches) in total_frames."""
         return self.total_frames // self.frames_per_batch
+
+    def planned_iterations(self, solved_frames: int | None) -> int:
+        """Iterations this run trains: ``iterations``, or more when it was solved at ``solved_frames`` (None: not
+        yet) and ``frames_after_solve`` asks for that many frames past it."""
+        if not self.frames_after_solve or solved_frames is None:
+            return self.iterations
+        return max(self.iterations, -(-(solved_frames + self.frames_after_solve) // self.frames_per_batch))
 
     @property
     def minibatches(self) -> int:

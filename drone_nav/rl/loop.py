@@ -122,6 +122,8 @@ class History:
     """Time to goal (s) of the best evaluation: the tie-break of best.pt at equal success."""
     solved_s: float | None = None
     """Wall time (s) at which the evaluation first reached the target success."""
+    solved_frames: int | None = None
+    """Frames at the first evaluation with success >= ``PPOConfig.solve_success`` (``frames_after_solve``)."""
 
 
 def make_learner(cfg: PPOConfig, obs_dim: int) -> Learner:
@@ -193,8 +195,8 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
     warmup = int(config.get("critic_warmup", 0))  # PPO iterations that train only the critic (after DAgger)
     freeze_stats = bool(config.get("freeze_obs_stats"))
     start, last, last_eval = hist.iteration, hist.iteration, None
-    bar = tqdm(total=cfg.iterations * cfg.frames_per_batch, initial=hist.frames, unit="frame", unit_scale=True,
-               dynamic_ncols=True, disable=not opts.progress)
+    bar = tqdm(total=cfg.planned_iterations(hist.solved_frames) * cfg.frames_per_batch, initial=hist.frames,
+               unit="frame", unit_scale=True, dynamic_ncols=True, disable=not opts.progress)
 
     def finish(it: int, row: dict[str, Any], ev: EvalResult | None, rng: torch.Tensor | None = None) -> bool:
         """Log and checkpoint iteration ``it`` (with its evaluation, if any); True when the run should stop."""
@@ -205,6 +207,9 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
                        eval_return=ev.mean_return, eval_time_to_goal=ev.mean_time_to_goal)
             if opts.target_success is not None and hist.solved_s is None and ev.success >= opts.target_success:
                 hist.solved_s = hist.wall
+            if hist.solved_frames is None and ev.success >= cfg.solve_success:
+                hist.solved_frames = int(row["frames"])
+                bar.total = cfg.planned_iterations(hist.solved_frames) * cfg.frames_per_batch  # may have grown
         run.log(row, hist.frames)
         bar.update(cfg.frames_per_batch)
         bar.set_postfix(ret=f"{row['return_mean']:.2f}", succ=f"{row['success']:.2f}",
@@ -231,7 +236,8 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
                                                       cfg.eval_seed)
         return finish(it_done, row_done, ev, rng)
 
-    for it in range(start, cfg.iterations):
+    it = start - 1
+    while (it := it + 1) < cfg.planned_iterations(hist.solved_frames):  # frames_after_solve may grow the budget
         t0 = time.perf_counter()
         data = collect(collection, it, run, hist, bar, before_stop=finish_pending)
         t_collect = time.perf_counter() - t0
@@ -247,7 +253,8 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
         hist.wall += t_collect + t_update
         row = log_row(it, cfg, data, losses, learner, collection, hist, t_collect, t_update)
 
-        final = it == cfg.iterations - 1 or (opts.stop_after is not None and it + 1 - start >= opts.stop_after)
+        final = it == cfg.planned_iterations(hist.solved_frames) - 1 or (
+            opts.stop_after is not None and it + 1 - start >= opts.stop_after)
         ev = None
         if final or (cfg.eval_every and (it + 1) % cfg.eval_every == 0):
             loc, scale = collection.obs_norm()
@@ -269,7 +276,7 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
     ppo_wall = hist.wall - (dagger_summary or {}).get("time_s", 0.0)
     return {"run_dir": str(run.path), "iterations": last, "frames": hist.frames, "time_s": hist.wall,
             "fps": hist.frames / ppo_wall if ppo_wall > 0 else float("nan"),  # PPO frames over PPO time
-            "best_success": hist.best_success, "solved_s": hist.solved_s,
+            "best_success": hist.best_success, "solved_s": hist.solved_s, "solved_frames": hist.solved_frames,
             "last_eval": last_eval.to_dict() if last_eval else None, "backend": opts.backend,
             **({"dagger": dagger_summary} if dagger_summary else {})}
 
@@ -416,7 +423,8 @@ def checkpoint_state(config: dict[str, Any], shown: World, learner: Learner, his
             "rng": torch.get_rng_state() if rng is None else rng,
             **({"anchor": learner.anchor.state_dict()} if learner.anchor is not None else {}),
             "history": {"returns": torch.tensor(hist.returns, dtype=torch.float64),
-                        "best_success": hist.best_success, "best_time": hist.best_time, "solved_s": hist.solved_s}}
+                        "best_success": hist.best_success, "best_time": hist.best_time, "solved_s": hist.solved_s,
+                        "solved_frames": hist.solved_frames}}
 
 
 def restore(path: Path, ckpt: dict[str, Any], learner: Learner) -> History:
@@ -430,7 +438,8 @@ def restore(path: Path, ckpt: dict[str, Any], learner: Learner) -> History:
         hist = ckpt["history"]
         return History(iteration=int(ckpt["iteration"]), frames=int(ckpt["frames"]), wall=float(ckpt["wall_time"]),
                        returns=hist["returns"].tolist(), best_success=float(hist["best_success"]),
-                       best_time=float(hist.get("best_time", math.inf)), solved_s=hist.get("solved_s"))
+                       best_time=float(hist.get("best_time", math.inf)), solved_s=hist.get("solved_s"),
+                       solved_frames=hist.get("solved_frames"))
 
 
 def warm_start(path: Path, learner: Learner) -> int | None:
