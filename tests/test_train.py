@@ -286,19 +286,19 @@ def test_best_checkpoint_is_the_highest_success_then_the_fastest(tmp_path: Path)
     assert latest["iteration"] == 3 and float(latest["history"]["best_success"]) == best[0]
 
 
-def test_frames_after_solve_grows_the_budget_from_the_solve(tmp_path: Path) -> None:
+def test_frames_after_solve_stops_the_run_that_long_past_the_solve(tmp_path: Path) -> None:
     """``frames_after_solve``: a run solved at its first evaluation (``solve_success = 0``: any success counts)
-    trains that many frames past it, beyond total_frames; one never solved (``solve_success = 1``: the untrained
-    policy flies no episode to the goal) stops at total_frames. Stopped after one iteration and resumed, the
-    solved run ends where the uninterrupted one does: the checkpoint carries the solve."""
+    stops that many frames past it, before total_frames; one never solved (``solve_success = 1``: the untrained
+    policy flies no episode to the goal) trains the whole total_frames. Stopped after one iteration and resumed,
+    the solved run ends where the uninterrupted one does: the checkpoint carries the solve."""
     budgets = {}
     for need in (0.0, 1.0):
         p = tmp_path / f"s{need}.toml"
-        p.write_text(TINY + f"frames_after_solve = 480\nsolve_success = {need}\n")
+        p.write_text(tiny_preset(total_frames=960) + f"frames_after_solve = 480\nsolve_success = {need}\n")
         budgets[need] = main(["--preset-file", str(p), "--run-dir", str(tmp_path / f"r{need}"), "--no-progress"])
     solved, unsolved = budgets[0.0], budgets[1.0]
     assert solved["solved_frames"] == 160 and solved["frames"] == 160 + 480 and solved["iterations"] == 4
-    assert unsolved["solved_frames"] is None and unsolved["frames"] == 320
+    assert unsolved["solved_frames"] is None and unsolved["frames"] == 960
     split = tmp_path / "split"
     main(["--preset-file", str(tmp_path / "s0.0.toml"), "--run-dir", str(split), "--no-progress", "--stop-after", "1"])
     resumed = main(["--resume", str(split), "--no-progress"])
@@ -310,7 +310,6 @@ def test_frames_after_solve_grows_the_budget_from_the_solve(tmp_path: Path) -> N
 
 @pytest.mark.parametrize(("fields", "match"), [
     ({"frames_after_solve": -1}, "frames_after_solve: must be an integer >= 0"),
-    ({"frames_after_solve": 1000, "anneal_lr": True}, "frames_after_solve: cannot grow the budget"),
     ({"frames_after_solve": 1000, "eval_every": 0}, "frames_after_solve: needs evaluations"),
     ({"solve_success": 1.5}, "solve_success: must be in"),
 ])

@@ -35,10 +35,10 @@ class PPOConfig:
     """Training budget, frames (Table 2 "max steps"); rounded down to whole iterations. 0 (no PPO) is
     allowed only after DAgger (a preset's ``[imitation]`` table)."""
     frames_after_solve: int = 0
-    """Train at least this many frames past the first evaluation with success >= ``solve_success``: the budget
-    grows beyond total_frames to (frames at that evaluation + this), rounded up to whole iterations; 0 = off.
-    A specialist first finds the way, then gets faster for ~2.5 M frames (train/README.md); a fixed budget
-    cuts short the worlds it solves late. Needs ``anneal_lr = false`` (the end is not known in advance)."""
+    """Stop this many frames past the first evaluation with success >= ``solve_success`` (rounded up to whole
+    iterations), or at total_frames if that comes first; 0 = off (always total_frames). total_frames is then the
+    budget of a map not yet solved: the default gives a hard map up to 5 M frames to find the way, and one
+    solved early the ~3 M frames in which it keeps getting faster (train/README.md)."""
     solve_success: float = 0.95
     """Deterministic evaluation success that counts as solved for ``frames_after_solve`` (fraction)."""
     epochs: int = 4
@@ -117,9 +117,6 @@ class PPOConfig:
                           "torch_threads")
         base.non_negative_int(self, "seed", "eval_every", "eval_seed", "env_threads", "frames_after_solve")
         base.in_range(self, "solve_success", 0.0, 1.0)
-        if self.frames_after_solve and self.anneal_lr:
-            raise base.ConfigError(self, "frames_after_solve", "cannot grow the budget of a run whose learning rate "
-                                   "anneals to 0 at total_frames (anneal_lr = true)")
         if self.frames_after_solve and not self.eval_every:
             raise base.ConfigError(self, "frames_after_solve", "needs evaluations to find the solve (eval_every > 0)")
         base.positive(self, "lr", "init_std")
@@ -162,11 +159,11 @@ class PPOConfig:
         return self.total_frames // self.frames_per_batch
 
     def planned_iterations(self, solved_frames: int | None) -> int:
-        """Iterations this run trains: ``iterations``, or more when it was solved at ``solved_frames`` (None: not
-        yet) and ``frames_after_solve`` asks for that many frames past it."""
+        """Iterations this run trains: ``iterations``, or fewer when it was solved at ``solved_frames`` (None: not
+        yet) and ``frames_after_solve`` stops it that many frames later."""
         if not self.frames_after_solve or solved_frames is None:
             return self.iterations
-        return max(self.iterations, -(-(solved_frames + self.frames_after_solve) // self.frames_per_batch))
+        return min(self.iterations, -(-(solved_frames + self.frames_after_solve) // self.frames_per_batch))
 
     @property
     def minibatches(self) -> int:

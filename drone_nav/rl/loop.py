@@ -209,7 +209,7 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
                 hist.solved_s = hist.wall
             if hist.solved_frames is None and ev.success >= cfg.solve_success:
                 hist.solved_frames = int(row["frames"])
-                bar.total = cfg.planned_iterations(hist.solved_frames) * cfg.frames_per_batch  # may have grown
+                bar.total = cfg.planned_iterations(hist.solved_frames) * cfg.frames_per_batch  # may be sooner
         run.log(row, hist.frames)
         bar.update(cfg.frames_per_batch)
         bar.set_postfix(ret=f"{row['return_mean']:.2f}", succ=f"{row['success']:.2f}",
@@ -237,7 +237,7 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
         return finish(it_done, row_done, ev, rng)
 
     it = start - 1
-    while (it := it + 1) < cfg.planned_iterations(hist.solved_frames):  # frames_after_solve may grow the budget
+    while (it := it + 1) < cfg.planned_iterations(hist.solved_frames):  # frames_after_solve: may stop sooner
         t0 = time.perf_counter()
         data = collect(collection, it, run, hist, bar, before_stop=finish_pending)
         t_collect = time.perf_counter() - t0
