@@ -9,8 +9,9 @@ under the run's own controller envelope).
     python eval/specialist_sweep.py --suite eval/suites/paper --random 10 --out runs/sweep
     python eval/specialist_sweep.py --world eval/suites/paper/paper-lattice.json --preset paper
 
-``--full-budget`` trains every world for the whole ``--frames`` (the preset unchanged, as a user runs it)
-and still reports the first evaluation at ``--target`` (frames, wall s) from the run's metrics.csv.
+``--full-budget`` trains every world as a user runs the preset (unchanged): up to ``--frames``, or until the
+preset's ``frames_after_solve`` stops a solved run (the default: 3 M frames past its first evaluation at
+>= 95 %), and still reports the first evaluation at ``--target`` (frames, wall s) from the run's metrics.csv.
 
 ``--extra-frames N`` (a second pass over a finished sweep) resumes every world's run for N more frames
 after its solve and flies its best.pt again (best = highest success, then the fastest): how fast the
@@ -154,9 +155,9 @@ def print_table(rows: list[dict[str, Any]]) -> None:
 
 def print_markdown(rows: list[dict[str, Any]]) -> None:
     """The table as Markdown (docs/figures.md's form); times in s, speeds in m/s."""
-    print("| world | ≥ 95 % after | wall | success | time to goal | × accel bound | min-time reference | × reference "
-          "| max speed | PID | expert |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("| world | ≥ 95 % after | wall | trained | success | time to goal | × accel bound | min-time reference "
+          "| × reference | max speed | PID | expert |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         f = r.get("solved_frames")
         solved = "not within the budget" if f is None else f"{f / 1e6:.2f} M frames"
@@ -165,7 +166,8 @@ def print_markdown(rows: list[dict[str, Any]]) -> None:
                f"{100 * r['pid_success']:.0f} % / {_fmt(r['pid_time_s'], '.2f')} s")
         expert = ("-" if "expert_success" not in r else
                   f"{100 * r['expert_success']:.0f} % / {_fmt(r['expert_time_s'], '.2f')} s")
-        print(f"| {r['world']} | {solved} | {wall} | {100 * r['success']:.0f} % | {_fmt(r['time_s'], '.2f')} s | "
+        print(f"| {r['world']} | {solved} | {wall} | {r['frames'] / 1e6:.2f} M | {100 * r['success']:.0f} % | "
+              f"{_fmt(r['time_s'], '.2f')} s | "
               f"{_fmt(r['over_accel'], '.2f')} | {_fmt(r.get('min_time_s'), '.2f')} s | "
               f"{_fmt(r.get('over_min_time'), '.2f')} | {_fmt(r['max_speed'], '.1f')} m/s | {pid} | {expert} |")
 
@@ -180,9 +182,10 @@ def main() -> None:
     ap.add_argument("--preset-file", type=Path, default=None, help="preset file instead of --preset")
     ap.add_argument("--frames", type=int, default=5_000_000, help="training budget per world, frames")
     ap.add_argument("--target", type=float, default=0.95, help="stop training at this evaluation success")
-    ap.add_argument("--full-budget", action="store_true", help="train every world for the whole --frames (the "
-                    "preset run unchanged, as a user would) instead of stopping at --target; the table still "
-                    "gives the frames and wall time of the first evaluation at --target")
+    ap.add_argument("--full-budget", action="store_true", help="train every world as the preset runs "
+                    "(unchanged, as a user would: up to --frames, or until its frames_after_solve stops it) "
+                    "instead of stopping at --target; the table still gives the frames and wall time of the "
+                    "first evaluation at --target")
     ap.add_argument("--seed", type=int, default=0, help="training seed (one run per world)")
     ap.add_argument("--episodes", type=int, default=100, help="evaluation episodes per pilot")
     ap.add_argument("--min-time", action="store_true", help="also solve each world's minimum-time reference "

@@ -35,3 +35,20 @@ def test_first_solve_is_the_first_logged_evaluation_at_the_target(tmp_path: Path
     assert sweep.first_solve(m, 1.0) == (500, 5.0)
     never = _metrics(tmp_path / "n.csv", [(100, 1.0, "0.5"), (200, 2.0, "")])
     assert sweep.first_solve(never, 0.95) is None
+
+
+def test_the_markdown_table_gives_each_world_its_trained_frames(capsys) -> None:
+    # frames_after_solve makes the budget differ per world: the table must say how long each one trained
+    sweep = _sweep()
+    row = {"world": "w", "solved_frames": 150_000, "solved_s": 24.0, "frames": 3_161_600, "success": 1.0,
+           "time_s": 2.38, "over_accel": 1.21, "min_time_s": 2.10, "over_min_time": 1.14, "max_speed": 9.6}
+    sweep.print_markdown([row, {**row, "world": "never", "solved_frames": None, "solved_s": None,
+                                "frames": 5_017_600, "success": 0.0, "time_s": None, "over_accel": None}])
+    lines = capsys.readouterr().out.splitlines()
+    head = [c.strip() for c in lines[0].strip("|").split("|")]
+    cells = [[c.strip() for c in ln.strip("|").split("|")] for ln in lines[2:]]
+    assert len(cells) == 2 and all(len(c) == len(head) for c in cells)
+    col = dict(zip(head, cells[0], strict=True))
+    assert col["trained"] == "3.16 M" and col["≥ 95 % after"] == "0.15 M frames" and col["time to goal"] == "2.38 s"
+    never = dict(zip(head, cells[1], strict=True))
+    assert never["trained"] == "5.02 M" and never["≥ 95 % after"] == "not within the budget"
