@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 
 from drone_nav.config import base
@@ -168,6 +169,13 @@ class EnvConfig:
     """How far from the shortest (soft-margin) way from the world's start to its goal a spread-out start may
     lie, m (inf: anywhere in free space). Starting along the way is the 'restart from a demonstration'
     curriculum of Salimans & Chen (2018), with the planner's way as the demonstration."""
+    spread_flown: bool = False
+    """Spread-out starts also lie within ``spread_width`` of where the deterministic policy flew in the last
+    evaluation's failed episodes (from the world's start; every 0.1 s of each failed flight), as of two
+    iterations before the batch (an evaluation flies beside the next collection): the states a flight from
+    the start reaches only after the batch's cut (``steps_per_env``), e.g. a route off the planner's way, get
+    trained too. Nothing changes while every evaluation episode arrives. Needs ``spread_starts`` > 0 and a
+    finite ``spread_width``; one static world, collected in-process (not Ray)."""
     altitude: float | None = None
     """Flight altitude setpoint, m (None: the world's start height)."""
     min_altitude: float = 0.15
@@ -193,6 +201,11 @@ class EnvConfig:
             raise base.ConfigError(self, "spread_width", f"must be > 0 m (inf: anywhere), got {self.spread_width!r}")
         base.one_of(self, "progress_distance", PROGRESS_DISTANCES)
         base.in_range(self, "spread_starts", 0.0, 1.0)
+        if not isinstance(self.spread_flown, bool):
+            raise base.ConfigError(self, "spread_flown", f"must be true or false, got {self.spread_flown!r}")
+        if self.spread_flown and not (self.spread_starts > 0 and math.isfinite(self.spread_width)):
+            raise base.ConfigError(self, "spread_flown", "needs spread_starts > 0 and a finite spread_width (starts "
+                                   f"near the flights), got {self.spread_starts} and {self.spread_width}")
         base.positive_int(self, "max_episode_steps", "n_rays", "history_stride")
         base.one_of(self, "obs_mode", OBS_MODES)
         if not (isinstance(self.ray_history, int) and self.ray_history >= 0):
@@ -214,7 +227,7 @@ class EnvConfig:
         """The same task as evaluation flies it: every episode from the world's start, and returns in the
         paper's terms (straight-line progress), which need no path to the goal (an evaluation world may have
         none). The policy sees the same observations either way."""
-        return dataclasses.replace(self, spread_starts=0.0, progress_distance="euclidean")
+        return dataclasses.replace(self, spread_starts=0.0, spread_flown=False, progress_distance="euclidean")
 
     @property
     def uses_geodesic(self) -> bool:

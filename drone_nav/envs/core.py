@@ -107,6 +107,8 @@ class NavCore:
         # Geodesic distance fields (progress_distance = 'geodesic', spread_starts): one per world, cached.
         self._geo_cache: dict[int, tuple[World, GeodesicField, np.ndarray]] = {}
         self._geo: FieldStack | None = None
+        self._flown: tuple[World, np.ndarray] | None = None
+        """``EnvConfig.spread_flown``: the static world and its spread-start cells with the flown band added."""
         if self.env_cfg.uses_geodesic:
             geo, _ = self._geodesic(first)
             self._geo = FieldStack([geo] * nsim)
@@ -128,6 +130,32 @@ class NavCore:
             self._geo_cache.pop(next(iter(self._geo_cache)))
         self._geo_cache[id(world)] = (world, geo, cells)
         return geo, cells
+
+    def set_flown(self, xy: np.ndarray | None) -> int:
+        """``EnvConfig.spread_flown``: from the next reset on, spread-out starts may also lie within
+        ``spread_width`` of the points ``xy`` (M, 2) m (the failed evaluation flights of this env's static
+        world), at the same clearance as those along the way and however far from the goal (a flight from the
+        start got there); None or no point: the way's alone. Returns how many start cells the flights add."""
+        cfg = self.env_cfg
+        if not cfg.spread_flown:
+            raise ValueError("set_flown needs EnvConfig.spread_flown = true")
+        if self.source.dynamic:
+            raise ValueError("set_flown needs one static world (this env samples its worlds)")
+        world = self.worlds[0]
+        geo, cells = self._geodesic(world)
+        pts = np.zeros((0, 2)) if xy is None else np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        pts = pts[np.isfinite(pts).all(axis=1)]
+        ny, nx = geo.values.shape
+        ij = np.floor((pts - geo.origin) / geo.resolution).astype(np.int64)
+        ij = ij[(ij[:, 0] >= 0) & (ij[:, 0] < nx) & (ij[:, 1] >= 0) & (ij[:, 1] < ny)]
+        if len(ij) == 0:
+            self._flown = None
+            return 0
+        near = np.unique(ij[:, ::-1], axis=0)  # (iy, ix)
+        flown = geo.start_cells(cfg.spread_clearance, np.inf, world.goal_radius + 0.5, near, cfg.spread_width)
+        both = np.unique(np.concatenate([cells, flown]), axis=0)
+        self._flown = (world, both)
+        return len(both) - len(cells)
 
     def goal_distance(self, pos: np.ndarray, ids: np.ndarray | None = None) -> np.ndarray:
         """(M,) m from positions ``pos`` (M, >=2) of environments ``ids`` (M,; default all) to their goals:
@@ -242,6 +270,8 @@ class NavCore:
             starts[j] = w.start + np.array([noise[0], noise[1], 0.0])
             if self._geo is not None:
                 geo, cells = self._geodesic(w)
+                if self._flown is not None and self._flown[0] is w:
+                    cells = self._flown[1]
                 if self.source.dynamic:
                     self._geo.set(int(i), geo)
                 if cfg.spread_starts > 0 and len(cells) and rng.random() < cfg.spread_starts:

@@ -19,6 +19,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
 import torch
 from tensordict import TensorDictBase
 from torch import nn
@@ -62,6 +63,11 @@ class LocalCollection:
     def next_batch(self, iteration: int) -> TensorDictBase:
         """Iteration ``iteration``'s batch (num_envs, steps_per_env), observations standardised."""
         return next(self._batches)
+
+    def set_flown(self, xy: np.ndarray | None) -> int:
+        """Spread-out starts from the next batch on also near ``xy`` (M, 2) m (``EnvConfig.spread_flown``,
+        :meth:`~drone_nav.envs.core.NavCore.set_flown`); returns the start cells added."""
+        return self.env.base_env.core.set_flown(xy)
 
     def shutdown(self) -> None:
         """Release the collector."""

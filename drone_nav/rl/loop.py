@@ -124,6 +124,25 @@ class History:
     """Wall time (s) at which the evaluation first reached the target success."""
     solved_frames: int | None = None
     """Frames at the first evaluation with success >= ``PPOConfig.solve_success`` (``frames_after_solve``)."""
+    flown: list[tuple[int, np.ndarray]] = field(default_factory=list)
+    """``EnvConfig.spread_flown``: (iteration, failed flights' points (M, 2) m) of the evaluations after that
+    iteration, from the one the next batch starts from (:func:`flown_for`) on."""
+
+
+FLOWN_LAG = 2
+"""Iterations from an evaluation to the first batch whose spread-out starts use its failed flights: the
+evaluation after iteration k flies beside collection k + 1, so batch k + 2 is the first that can (the same
+whether it flies there or in turn)."""
+
+
+def flown_for(hist: History, it: int) -> np.ndarray | None:
+    """The failed flights batch ``it`` starts near (:data:`FLOWN_LAG`), or None before the first; older
+    entries of ``hist.flown`` are dropped."""
+    ready = [k for k, (done, _) in enumerate(hist.flown) if done <= it - FLOWN_LAG]
+    if not ready:
+        return None
+    del hist.flown[:ready[-1]]
+    return hist.flown[0][1]
 
 
 def make_learner(cfg: PPOConfig, obs_dim: int) -> Learner:
@@ -163,6 +182,9 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
             set_anchor(learner, ckpt["anchor"])
         elif cfg.anchor_coef > 0 and hist.iteration > 0:
             raise ConfigError(cfg, "anchor_coef", "the resumed checkpoint has no anchor (its PPO ran without one)")
+    if env_cfg.spread_flown and (opts.ray is not None or not isinstance(world, World)):
+        raise ConfigError(env_cfg, "spread_flown", "starts near the failed evaluation flights need one static "
+                          "world collected in this process (not Ray, not a world source); set it false")
     if opts.ray is not None:
         collection: LocalCollection | RayCollection = RayCollection(
             config["world_source"], config["env"], cfg, learner.actor, opts.ray, config.get("controller"))
@@ -204,7 +226,10 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
         if ev is not None:
             last_eval = ev
             row.update(eval_success=ev.success, eval_collision=ev.collision, eval_timeout=ev.timeout,
-                       eval_return=ev.mean_return, eval_time_to_goal=ev.mean_time_to_goal)
+                       eval_return=ev.mean_return, eval_time_to_goal=ev.mean_time_to_goal,
+                       eval_out_of_bounds=ev.out_of_bounds)
+            if env_cfg.spread_flown:
+                hist.flown.append((it, ev.failed_xy))
             if opts.target_success is not None and hist.solved_s is None and ev.success >= opts.target_success:
                 hist.solved_s = hist.wall
             if hist.solved_frames is None and ev.success >= cfg.solve_success:
@@ -236,8 +261,13 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
                                                       cfg.eval_seed)
         return finish(it_done, row_done, ev, rng)
 
+    flown: np.ndarray | None = None  # the failed flights the collection starts near (spread_flown)
+    flown_cells = 0
     it = start - 1
     while (it := it + 1) < cfg.planned_iterations(hist.solved_frames):  # frames_after_solve: may stop sooner
+        if env_cfg.spread_flown and (now := flown_for(hist, it)) is not flown:
+            flown = now
+            flown_cells = collection.set_flown(flown)
         t0 = time.perf_counter()
         data = collect(collection, it, run, hist, bar, before_stop=finish_pending)
         t_collect = time.perf_counter() - t0
@@ -252,6 +282,8 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
         hist.frames += cfg.frames_per_batch
         hist.wall += t_collect + t_update
         row = log_row(it, cfg, data, losses, learner, collection, hist, t_collect, t_update)
+        if env_cfg.spread_flown:
+            row["flown_cells"] = flown_cells
 
         final = it == cfg.planned_iterations(hist.solved_frames) - 1 or (
             opts.stop_after is not None and it + 1 - start >= opts.stop_after)
@@ -424,7 +456,8 @@ def checkpoint_state(config: dict[str, Any], shown: World, learner: Learner, his
             **({"anchor": learner.anchor.state_dict()} if learner.anchor is not None else {}),
             "history": {"returns": torch.tensor(hist.returns, dtype=torch.float64),
                         "best_success": hist.best_success, "best_time": hist.best_time, "solved_s": hist.solved_s,
-                        "solved_frames": hist.solved_frames}}
+                        "solved_frames": hist.solved_frames,
+                        "flown": [(k, torch.as_tensor(xy, dtype=torch.float64)) for k, xy in hist.flown]}}
 
 
 def restore(path: Path, ckpt: dict[str, Any], learner: Learner) -> History:
@@ -439,7 +472,8 @@ def restore(path: Path, ckpt: dict[str, Any], learner: Learner) -> History:
         return History(iteration=int(ckpt["iteration"]), frames=int(ckpt["frames"]), wall=float(ckpt["wall_time"]),
                        returns=hist["returns"].tolist(), best_success=float(hist["best_success"]),
                        best_time=float(hist.get("best_time", math.inf)), solved_s=hist.get("solved_s"),
-                       solved_frames=hist.get("solved_frames"))
+                       solved_frames=hist.get("solved_frames"),
+                       flown=[(int(k), xy.numpy()) for k, xy in hist.get("flown", [])])
 
 
 def warm_start(path: Path, learner: Learner) -> int | None:
