@@ -98,8 +98,9 @@ def test_a_killed_worker_is_replaced_then_the_budget_runs_out(cluster: None) -> 
 
 def test_ray_training_run_and_a_lost_worker_leaves_a_resumable_run(cluster: None, tmp_path: Path,
                                                                   monkeypatch: pytest.MonkeyPatch) -> None:
-    preset = tmp_path / "tiny.toml"
-    preset.write_text(TINY)
+    preset = tmp_path / "tiny.toml"  # with the default preset's starts near the failed flights (not on Ray)
+    preset.write_text(TINY.replace("[env]\n", '[env]\nobs_mode = "ranger"\nn_rays = 8\nspread_starts = 0.5\n'
+                                   "spread_width = 1.0\nspread_flown = true\n"))
     run = tmp_path / "run"
     original = RayCollection.next_batch
 
@@ -118,7 +119,9 @@ def test_ray_training_run_and_a_lost_worker_leaves_a_resumable_run(cluster: None
         rows = list(csv.DictReader(f))
     assert [r["policy_lag"] for r in rows] == ["0"]
     monkeypatch.setattr(RayCollection, "next_batch", original)
-    summary = train_main(["--resume", str(run), "--no-progress", "--backend", "ray"])
+    with pytest.warns(UserWarning, match="spread_flown is not applied on Ray"):
+        summary = train_main(["--resume", str(run), "--no-progress", "--backend", "ray"])
+    assert all(r["flown_cells"] == "" for r in rows)
     assert summary["iterations"] == 2 and summary["frames"] == 320 and summary["backend"]["kind"] == "ray"
 
 

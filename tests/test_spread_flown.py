@@ -164,8 +164,9 @@ def test_a_run_with_flown_starts_repeats_resumed_and_with_evaluation_beside_it(t
                                                                strict=True))
 
 
-def test_flown_starts_are_refused_where_they_cannot_work(tmp_path: Path) -> None:
+def test_flown_starts_are_refused_on_a_world_source(tmp_path: Path) -> None:
     preset = _preset(tmp_path)
+    preset.write_text(preset.read_text() + '[world]\nstyles = ["random"]\ncount_min = 8\ncount_max = 12\n')
     with pytest.raises(ConfigError, match="spread_flown"):
-        main(["--preset-file", str(preset), "--run-dir", str(tmp_path / "r"), "--no-progress", "--backend", "ray"])
+        main(["--preset-file", str(preset), "--run-dir", str(tmp_path / "r"), "--no-progress"])
     assert not (tmp_path / "r").exists()

@@ -175,7 +175,7 @@ class EnvConfig:
     iterations before the batch (an evaluation flies beside the next collection): the states a flight from
     the start reaches only after the batch's cut (``steps_per_env``), e.g. a route off the planner's way, get
     trained too. Nothing changes while every evaluation episode arrives. Needs ``spread_starts`` > 0 and a
-    finite ``spread_width``; one static world, collected in-process (not Ray)."""
+    finite ``spread_width`` and one static world; Ray workers do not apply it (the run warns)."""
     altitude: float | None = None
     """Flight altitude setpoint, m (None: the world's start height)."""
     min_altitude: float = 0.15

@@ -139,6 +139,7 @@ class WorkerEnv:
     def __call__(self) -> TransformedEnv:
         from drone_nav.envs.torchrl_env import DroneNavBatchEnv
 
+        patient_weight_sync()  # the worker's end of the weight broadcast (it connects after building its env)
         torch.set_num_threads(1)
         torch.manual_seed(ppo.iteration_seed(self.seed, self.worker, 101))
         env_cfg = env_config_from_dict(self.env)
@@ -193,6 +194,22 @@ def probe_address(address: str | None, timeout: float = 5.0) -> None:
                           "with `ray start --head` or omit --ray-address for a local one") from err
 
 
+WEIGHT_SYNC_TIMEOUT_S = 600.0
+"""How long the learner and a Ray worker wait for each other in TorchRL's weight broadcast, s. TorchRL 0.15 waits
+60 s (a module constant, no argument): on a loaded 2-core machine a worker starting up took longer
+(``DistStoreError: wait timeout after 60000ms``)."""
+
+
+def patient_weight_sync() -> None:
+    """Give TorchRL's Ray weight broadcast :data:`WEIGHT_SYNC_TIMEOUT_S` to connect (in this process)."""
+    from datetime import timedelta
+
+    from torchrl.weight_update import _ray as ray_sync
+
+    if isinstance(getattr(ray_sync, "_DIST_TIMEOUT", None), timedelta):  # absent in other TorchRL versions
+        ray_sync._DIST_TIMEOUT = timedelta(seconds=WEIGHT_SYNC_TIMEOUT_S)
+
+
 def import_ray() -> Any:
     """``ray``, or a clear error naming the optional extra."""
     try:
@@ -216,6 +233,7 @@ class RayCollection:
     def __init__(self, world_source: dict[str, Any], env: dict[str, Any], cfg: PPOConfig, actor: nn.Module,
                  opts: RayOptions, controller: dict[str, Any] | None = None) -> None:
         self.ray = import_ray()
+        patient_weight_sync()
         if cfg.num_envs % opts.workers:
             raise ConfigError("RayOptions", "workers", f"{opts.workers} workers cannot split num_envs = "
                               f"{cfg.num_envs} evenly")

@@ -182,9 +182,14 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
             set_anchor(learner, ckpt["anchor"])
         elif cfg.anchor_coef > 0 and hist.iteration > 0:
             raise ConfigError(cfg, "anchor_coef", "the resumed checkpoint has no anchor (its PPO ran without one)")
-    if env_cfg.spread_flown and (opts.ray is not None or not isinstance(world, World)):
+    if env_cfg.spread_flown and not isinstance(world, World):
         raise ConfigError(env_cfg, "spread_flown", "starts near the failed evaluation flights need one static "
-                          "world collected in this process (not Ray, not a world source); set it false")
+                          "world (this run samples its worlds from a source); set it false")
+    flown_on = env_cfg.spread_flown and opts.ray is None
+    if env_cfg.spread_flown and not flown_on:
+        warnings.warn("EnvConfig.spread_flown is not applied on Ray workers: their spread-out starts lie along the "
+                      "planner's way alone (collect in this process for starts near the failed flights too)",
+                      stacklevel=2)
     if opts.ray is not None:
         collection: LocalCollection | RayCollection = RayCollection(
             config["world_source"], config["env"], cfg, learner.actor, opts.ray, config.get("controller"))
@@ -228,7 +233,7 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
             row.update(eval_success=ev.success, eval_collision=ev.collision, eval_timeout=ev.timeout,
                        eval_return=ev.mean_return, eval_time_to_goal=ev.mean_time_to_goal,
                        eval_out_of_bounds=ev.out_of_bounds)
-            if env_cfg.spread_flown:
+            if flown_on:
                 hist.flown.append((it, ev.failed_xy))
             if opts.target_success is not None and hist.solved_s is None and ev.success >= opts.target_success:
                 hist.solved_s = hist.wall
@@ -265,7 +270,7 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
     flown_cells = 0
     it = start - 1
     while (it := it + 1) < cfg.planned_iterations(hist.solved_frames):  # frames_after_solve: may stop sooner
-        if env_cfg.spread_flown and (now := flown_for(hist, it)) is not flown:
+        if flown_on and (now := flown_for(hist, it)) is not flown:
             flown = now
             flown_cells = collection.set_flown(flown)
         t0 = time.perf_counter()
@@ -282,7 +287,7 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
         hist.frames += cfg.frames_per_batch
         hist.wall += t_collect + t_update
         row = log_row(it, cfg, data, losses, learner, collection, hist, t_collect, t_update)
-        if env_cfg.spread_flown:
+        if flown_on:
             row["flown_cells"] = flown_cells
 
         final = it == cfg.planned_iterations(hist.solved_frames) - 1 or (
