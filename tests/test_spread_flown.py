@@ -38,7 +38,8 @@ def _wall_world() -> World:
 
 def _way(core: NavCore) -> np.ndarray:
     geo, _ = core._geodesic(core.worlds[0])
-    return geo.origin + (geo.descent(core.worlds[0].start[:2])[:, ::-1] + 0.5) * geo.resolution
+    way = geo.descent(core.worlds[0].start[:2])
+    return geo.grid.centres(way[:, 0], way[:, 1])
 
 
 def test_spread_starts_follow_the_failed_flights_and_only_them() -> None:
