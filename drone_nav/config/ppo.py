@@ -75,6 +75,10 @@ class PPOConfig:
     """Initial (or fixed) standard deviation of each action, in action units ([-1, 1] = +-max_command_speed).
     The paper's "covariance matrix element value 0.5" is a diagonal covariance of 0.5, i.e.
     std = sqrt(0.5) = 0.7071 (the paper preset uses that)."""
+    min_std: float = 0.0
+    """Floor of the learned standard deviation, in action units (0: none). PPO shrinks a learned std as the policy
+    settles (0.075 to ~0.013 within 3 M frames in the default preset), and with it the exploration a specialist
+    needs to keep getting faster once it has found the way (train/README.md)."""
     noise_correlation: float = 0.0
     """Correlation time of the exploration noise in collection, s (0: white, drawn afresh at every control step,
     as in the paper). The collected action is loc + scale * eps with eps an AR(1) process per drone,
@@ -123,7 +127,9 @@ class PPOConfig:
         base.in_range(self, "clip_epsilon", 1e-6, 1.0)
         base.in_range(self, "gamma", 0.0, 1.0)
         base.in_range(self, "gae_lambda", 0.0, 1.0)
-        base.non_negative(self, "entropy_coef", "critic_coef", "noise_correlation", "anchor_coef")
+        base.non_negative(self, "entropy_coef", "critic_coef", "noise_correlation", "anchor_coef", "min_std")
+        if not math.isfinite(self.min_std):
+            raise base.ConfigError(self, "min_std", f"needs a finite floor, got {self.min_std!r}")
         if self.noise_correlation > 0 and self.distribution != "normal":
             raise base.ConfigError(self, "noise_correlation", f"needs distribution 'normal', got {self.distribution!r}")
         if not (isinstance(self.max_grad_norm, (int, float)) and self.max_grad_norm > 0
@@ -192,7 +198,7 @@ class PPOConfig:
         merged.update(d)
         merged["hidden"] = tuple(merged["hidden"])
         for f in ("max_grad_norm", "lr", "init_std", "clip_epsilon", "gamma", "gae_lambda", "entropy_coef",
-                  "critic_coef", "noise_correlation", "anchor_coef"):
+                  "critic_coef", "noise_correlation", "anchor_coef", "min_std"):
             if isinstance(merged[f], int) and not isinstance(merged[f], bool):
                 merged[f] = float(merged[f])
         return cls(**merged)

@@ -23,13 +23,15 @@ _ACTIVATIONS: dict[str, type[nn.Module]] = {"relu": nn.ReLU, "tanh": nn.Tanh}
 
 
 class GaussianHead(nn.Module):
-    """``loc`` (..., A) -> (``loc``, ``scale``) with a state-independent scale exp(log_std) (A,).
+    """``loc`` (..., A) -> (``loc``, ``scale``) with a state-independent scale max(exp(log_std), min_std) (A,).
 
-    ``log_std`` is a parameter when learned, a buffer (saved, never trained) when fixed.
+    ``log_std`` is a parameter when learned, a buffer (saved, never trained) when fixed. ``min_std`` (not saved:
+    it comes from the config) floors the scale; below it ``log_std`` gets no gradient.
     """
 
-    def __init__(self, action_dim: int, init_std: float, learned: bool) -> None:
+    def __init__(self, action_dim: int, init_std: float, learned: bool, min_std: float = 0.0) -> None:
         super().__init__()
+        self.min_std = float(min_std)
         log_std = torch.full((action_dim,), math.log(init_std))
         if learned:
             self.log_std = nn.Parameter(log_std)
@@ -38,7 +40,10 @@ class GaussianHead(nn.Module):
 
     def forward(self, loc: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean and standard deviation, both shaped like ``loc``."""
-        return loc, self.log_std.exp().expand_as(loc)
+        std = self.log_std.exp()
+        if self.min_std > 0.0:
+            std = std.clamp_min(self.min_std)
+        return loc, std.expand_as(loc)
 
 
 def _mlp(cfg: PPOConfig, obs_dim: int, out: int, last_gain: float) -> nn.Module:
@@ -54,7 +59,8 @@ def _mlp(cfg: PPOConfig, obs_dim: int, out: int, last_gain: float) -> nn.Module:
 
 def make_actor(cfg: PPOConfig, obs_dim: int, action_spec: TensorSpec) -> ProbabilisticActor:
     """The policy: reads "observation", writes "loc", "scale", "action" and "action_log_prob"."""
-    net = nn.Sequential(_mlp(cfg, obs_dim, ACTION_DIM, 0.01), GaussianHead(ACTION_DIM, cfg.init_std, cfg.learned_std))
+    net = nn.Sequential(_mlp(cfg, obs_dim, ACTION_DIM, 0.01), GaussianHead(ACTION_DIM, cfg.init_std, cfg.learned_std,
+                                                                           cfg.min_std))
     module = TensorDictModule(net, in_keys=["observation"], out_keys=["loc", "scale"])
     if cfg.distribution == "tanh_normal":
         dist_cls, dist_kwargs = TanhNormal, {"low": -1.0, "high": 1.0}
