@@ -77,8 +77,9 @@ class PPOConfig:
     std = sqrt(0.5) = 0.7071 (the paper preset uses that)."""
     min_std: float = 0.0
     """Floor of the learned standard deviation, in action units (0: none). PPO shrinks a learned std as the policy
-    settles (0.075 to ~0.013 within 3 M frames in the default preset), and with it the exploration a specialist
-    needs to keep getting faster once it has found the way (train/README.md)."""
+    settles (0.075 to ~0.013 within 3 M frames in the default preset without a floor), and with it the
+    exploration a specialist needs to keep getting faster once it has found the way (train/README.md; the
+    default preset sets 0.03)."""
     noise_correlation: float = 0.0
     """Correlation time of the exploration noise in collection, s (0: white, drawn afresh at every control step,
     as in the paper). The collected action is loc + scale * eps with eps an AR(1) process per drone,
