@@ -129,8 +129,6 @@ class PPOConfig:
         base.in_range(self, "gamma", 0.0, 1.0)
         base.in_range(self, "gae_lambda", 0.0, 1.0)
         base.non_negative(self, "entropy_coef", "critic_coef", "noise_correlation", "anchor_coef", "min_std")
-        if not math.isfinite(self.min_std):
-            raise base.ConfigError(self, "min_std", f"needs a finite floor, got {self.min_std!r}")
         if self.noise_correlation > 0 and self.distribution != "normal":
             raise base.ConfigError(self, "noise_correlation", f"needs distribution 'normal', got {self.distribution!r}")
         if not (isinstance(self.max_grad_norm, (int, float)) and self.max_grad_norm > 0
