@@ -121,7 +121,9 @@ def test_ray_training_run_and_a_lost_worker_leaves_a_resumable_run(cluster: None
     monkeypatch.setattr(RayCollection, "next_batch", original)
     with pytest.warns(UserWarning, match="spread_flown is not applied on Ray"):
         summary = train_main(["--resume", str(run), "--no-progress", "--backend", "ray"])
-    assert all(r["flown_cells"] == "" for r in rows)
+    with open(run / "metrics.csv") as f:
+        rows = list(csv.DictReader(f))  # both invocations' rows: neither applied the flown starts on Ray
+    assert len(rows) == 2 and all(r["flown_cells"] == "" for r in rows)
     assert summary["iterations"] == 2 and summary["frames"] == 320 and summary["backend"]["kind"] == "ray"
 
 
