@@ -218,3 +218,38 @@ def test_guide_is_appended_last_and_follows_each_environments_world() -> None:
     up = np.array([w is worlds[0] for w in core.worlds])
     assert 0 < up.sum() < 16  # both worlds drawn
     assert np.all(b[up, -1] > 0.3) and np.all(b[~up, -1] < -0.3)
+
+
+def _slot_world(free: float = 1.2) -> World:
+    """A wall of posts across x = 5 with one slot of ``free`` m between two posts' surfaces, round y = 0."""
+    half = 0.25 + free / 2.0
+    ys = [y for y in np.arange(-5.75, 6.0, 0.5) if abs(y) > half + 0.2] + [-half, half]
+    return _world([(5.0, y, 0.25, 3.0) for y in ys])
+
+
+def _slot_starts(cfg: EnvConfig, w: World, resets: int = 8) -> np.ndarray:
+    core = NavCore(w, 256, env_cfg=dataclasses.replace(cfg, spread_starts=1.0), seed=5)
+    xy = []
+    for _ in range(resets):
+        core.reset()
+        xy.append(core.sim.pos[:, :2].copy())
+    return np.concatenate(xy)
+
+
+def test_default_spread_starts_reach_inside_a_narrow_gap() -> None:
+    """A gaps world's slot (1.2 m between the posts, 0.49 m once the footprint is taken off) has at most 0.245 m of
+    clearance beyond the footprint: the default preset's spread-out starts (spread_clearance 0.1) must still land
+    in it, so the policy is trained at rest by the slot (train/README.md), at their clearance all the same."""
+    from drone_nav.config.preset import load_preset
+    from drone_nav.train import PRESET_DIR
+
+    cfg = load_preset(PRESET_DIR / "fast.toml").env
+    w = _slot_world()
+    xy = _slot_starts(cfg, w)
+    clear = np.min(np.hypot(xy[:, None, 0] - w.cylinders[None, :, 0], xy[:, None, 1] - w.cylinders[None, :, 1])
+                   - w.cylinders[None, :, 2], axis=1)
+    assert np.all(clear >= FOOTPRINT + cfg.spread_clearance - 0.1)
+    in_slot = (np.abs(xy[:, 0] - 5.0) < 0.25) & (np.abs(xy[:, 1]) < 0.245)
+    assert in_slot.sum() >= 5
+    wide = _slot_starts(dataclasses.replace(cfg, spread_clearance=0.3), w)  # the EnvConfig default: none there
+    assert not np.any((np.abs(wide[:, 0] - 5.0) < 0.25) & (np.abs(wide[:, 1]) < 0.245))
