@@ -227,13 +227,20 @@ def _slot_world(free: float = 1.2) -> World:
     return _world([(5.0, y, 0.25, 3.0) for y in ys])
 
 
-def _slot_starts(cfg: EnvConfig, w: World, resets: int = 8) -> np.ndarray:
+def _slot_starts(cfg: EnvConfig, w: World, resets: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """Spread-out starts of ``resets`` resets of 256 drones: positions (M, 2) m and their clearance (M,) m."""
     core = NavCore(w, 256, env_cfg=dataclasses.replace(cfg, spread_starts=1.0), seed=5)
-    xy = []
+    xy, clear = [], []
     for _ in range(resets):
         core.reset()
         xy.append(core.sim.pos[:, :2].copy())
-    return np.concatenate(xy)
+        clear.append(core.clearance())
+    return np.concatenate(xy), np.concatenate(clear)
+
+
+def _in_slot(xy: np.ndarray) -> np.ndarray:
+    """Inside the slot of :func:`_slot_world`: within the wall's thickness and the 0.49 m the footprint can use."""
+    return (np.abs(xy[:, 0] - 5.0) < 0.25) & (np.abs(xy[:, 1]) < 0.245)
 
 
 def test_default_spread_starts_reach_inside_a_narrow_gap() -> None:
@@ -245,11 +252,8 @@ def test_default_spread_starts_reach_inside_a_narrow_gap() -> None:
 
     cfg = load_preset(PRESET_DIR / "fast.toml").env
     w = _slot_world()
-    xy = _slot_starts(cfg, w)
-    clear = np.min(np.hypot(xy[:, None, 0] - w.cylinders[None, :, 0], xy[:, None, 1] - w.cylinders[None, :, 1])
-                   - w.cylinders[None, :, 2], axis=1)
-    assert np.all(clear >= FOOTPRINT + cfg.spread_clearance - 0.1)
-    in_slot = (np.abs(xy[:, 0] - 5.0) < 0.25) & (np.abs(xy[:, 1]) < 0.245)
-    assert in_slot.sum() >= 5
-    wide = _slot_starts(dataclasses.replace(cfg, spread_clearance=0.3), w)  # the EnvConfig default: none there
-    assert not np.any((np.abs(wide[:, 0] - 5.0) < 0.25) & (np.abs(wide[:, 1]) < 0.245))
+    xy, clear = _slot_starts(cfg, w)
+    assert np.all(clear >= cfg.spread_clearance - 0.1)
+    assert _in_slot(xy).sum() >= 5
+    wide, _ = _slot_starts(dataclasses.replace(cfg, spread_clearance=0.3), w)  # the EnvConfig default: none there
+    assert not np.any(_in_slot(wide))
