@@ -122,7 +122,8 @@ class EvalArgs:
     min_time: bool = False
     """Also solve each world's minimum-time reference (``drone_nav.mintime``: the fastest point mass under the
     drone's acceleration limit, Max_speed and tilt-rate jerk limit, round the world's cylinders) and report
-    ``min_time_s`` and ``time_over_min_time``; 10-110 s per world on a 2-core machine."""
+    ``min_time_s`` and ``time_over_min_time``, and the flown path over the reference's (``path_over_min_time``:
+    which way round the posts it went); 10-110 s per world on a 2-core machine."""
     json: Path | None = None
     """Write the metrics here (JSON; schema: docs/eval.md)."""
     plot: Path | None = None
@@ -287,16 +288,17 @@ def _overall(rows: list[dict[str, Any]]) -> dict[str, Any]:
             "mean_speed_mps": wavg("mean_speed_mps"), "mean_path_length_m": wavg("mean_path_length_m"),
             "mean_energy_proxy": wavg("mean_energy_proxy"), "min_clearance_m": min(r["min_clearance_m"] for r in rows),
             "time_over_bound": wavg("time_over_bound"), "time_over_accel_bound": wavg("time_over_accel_bound"),
-            **({"time_over_min_time": wavg("time_over_min_time")} if "time_over_min_time" in rows[0] else {}),
+            **({"time_over_min_time": wavg("time_over_min_time"), "path_over_min_time": wavg("path_over_min_time")}
+               if "time_over_min_time" in rows[0] else {}),
             **({"mean_overshoot_m": wavg("mean_overshoot_m"),
                 "max_overshoot_m": max((r["max_overshoot_m"] for r in rows if r["max_overshoot_m"] is not None),
                                        default=None),
                 "hold_collision_rate": wavg("hold_collision_rate")} if "mean_overshoot_m" in rows[0] else {})}
 
 
-def _min_time(world: Any, controller: Any, env_cfg: Any, footprint: float) -> float | None:
-    """The world's minimum-time reference (s) for the drone flown, or None (movers, meshes, no path, or the
-    solver did not converge: then a warning names the world)."""
+def _min_time(world: Any, controller: Any, env_cfg: Any, footprint: float) -> Any:
+    """The world's minimum-time reference for the drone flown (a :class:`drone_nav.mintime.MinTimeResult`), or
+    None (movers, meshes, no path, or the solver did not converge: then a warning names the world)."""
     from drone_nav.mintime import airframe_jerk, min_time_trajectory
 
     if len(world.movers) or len(world.meshes):
@@ -307,7 +309,7 @@ def _min_time(world: Any, controller: Any, env_cfg: Any, footprint: float) -> fl
         print(f"drone_nav.eval: warning: no minimum-time reference for world {world.name!r}"
               + ("" if found is None else f" (solver: {found.message})"), file=sys.stderr)
         return None
-    return found.time_s
+    return found
 
 
 def _table(label: str, rows: list[dict[str, Any]], overall: dict[str, Any]) -> str:
@@ -424,7 +426,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
                                                      "controller": drone_cfg.controller.to_dict()},
                            "pilots": {}}
     first_flights: dict[str, Any] = {}
-    min_times: dict[int, float | None] = {}  # per world, solved once for all pilots
+    min_times: dict[int, Any] = {}  # per world, solved once for all pilots
     for label, pilot in pilots.items():
         rows = []
         for wi, world in enumerate(worlds):
@@ -449,9 +451,15 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
                 if wi not in min_times:  # from episode 0's start, like the bounds above
                     min_times[wi] = _min_time(world.replace(start=flights.pos[0, 0].copy()),
                                               core.drone_cfg.controller, env_cfg, footprint)
-                row["min_time_s"] = min_times[wi]
+                ref = min_times[wi]
+                row["min_time_s"] = None if ref is None else ref.time_s
                 row["time_over_min_time"] = (row["mean_time_to_goal_s"] / row["min_time_s"]
                                              if row["mean_time_to_goal_s"] and row["min_time_s"] else None)
+                # Which way it went: the flown path over the reference's (> 1: a longer way round the posts,
+                # or wider turns; the time ratio above splits into this and the speed along the way).
+                row["min_time_path_m"] = None if ref is None else ref.path_length_m
+                row["path_over_min_time"] = (row["mean_path_length_m"] / row["min_time_path_m"]
+                                             if row["mean_path_length_m"] and row["min_time_path_m"] else None)
             rows.append(row)
             if wi == 0:
                 first_flights[label] = flights

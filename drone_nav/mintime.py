@@ -52,6 +52,13 @@ class MinTimeResult:
     message: str
     """The solver's message."""
 
+    @property
+    def path_length_m(self) -> float:
+        """Length of the flight's horizontal path from the start to the goal disc's edge, m (the exact
+        piecewise-quadratic flight, sampled 50 times per interval)."""
+        pts = _dense_points(self.pos, self.vel, self.acc, self.time_s / len(self.acc), 50)
+        return float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+
     def sample(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Positions (K, 2) m, velocities (K, 2) m/s and accelerations (K, 2) m/s^2 of the flight every ``dt`` s
         from 0 to ``time_s`` (the last sample at ``time_s`` itself): the exact piecewise-quadratic flight, not an

@@ -85,7 +85,8 @@ def sweep_world(world: Path, args: argparse.Namespace) -> dict[str, Any]:
            "accel_bound_s": doc["worlds"][0]["accel_bound_s"], "over_accel": o.get("time_over_accel_bound"),
            "max_speed": o.get("max_speed_mps")}
     if args.min_time:
-        row.update(min_time_s=doc["worlds"][0]["min_time_s"], over_min_time=o.get("time_over_min_time"))
+        row.update(min_time_s=doc["worlds"][0]["min_time_s"], over_min_time=o.get("time_over_min_time"),
+                   path_over_min_time=o.get("path_over_min_time"))
     for kind in ("pid", "expert") if args.baselines else ():
         b_json = run_dir / f"{kind}.json"
         _run([sys.executable, "-m", "drone_nav.eval", "--checkpoint", str(run_dir / "checkpoints" / "best.pt"),
@@ -130,7 +131,8 @@ def _fmt(x: Any, spec: str) -> str:
 
 def print_table(rows: list[dict[str, Any]]) -> None:
     head = (f"{'world':<22}{'95 % at':>9}{'(wall s)':>9}{'frames':>10}{'train s':>9}{'success':>9}{'coll':>6}"
-            f"{'time s':>8}{'bound s':>9}{'x bound':>9}{'ref s':>7}{'x ref':>7}{'vmax':>6}{'pid s':>7}{'expert s':>9}")
+            f"{'time s':>8}{'bound s':>9}{'x bound':>9}{'ref s':>7}{'x ref':>7}{'path x':>7}{'vmax':>6}{'pid s':>7}"
+            f"{'expert s':>9}")
     print(head)
     print("-" * len(head))
     for r in rows:
@@ -139,7 +141,7 @@ def print_table(rows: list[dict[str, Any]]) -> None:
               f"{r['success']:>9.2f}{r['collision']:>6.2f}{_fmt(r['time_s'], '.2f'):>8}"
               f"{_fmt(r['accel_bound_s'], '.2f'):>9}{_fmt(r['over_accel'], '.2f'):>9}"
               f"{_fmt(r.get('min_time_s'), '.2f'):>7}{_fmt(r.get('over_min_time'), '.2f'):>7}"
-              f"{_fmt(r['max_speed'], '.1f'):>6}"
+              f"{_fmt(r.get('path_over_min_time'), '.2f'):>7}{_fmt(r['max_speed'], '.1f'):>6}"
               f"{_fmt(r.get('pid_time_s'), '.2f'):>7}{_fmt(r.get('expert_time_s'), '.2f'):>9}")
     if any("speed_frames" in r for r in rows):
         print(f"\n{'world':<22}{'frames':>10}{'success':>9}{'time s':>8}{'x bound':>9}{'vmax':>6}"
@@ -156,8 +158,8 @@ def print_table(rows: list[dict[str, Any]]) -> None:
 def print_markdown(rows: list[dict[str, Any]]) -> None:
     """The table as Markdown (docs/figures.md's form); times in s, speeds in m/s."""
     print("| world | ≥ 95 % after | wall | trained | success | time to goal | × accel bound | min-time reference "
-          "| × reference | max speed | PID | expert |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "| × reference | path × reference's | max speed | PID | expert |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         f = r.get("solved_frames")
         solved = "not within the budget" if f is None else f"{f / 1e6:.2f} M frames"
@@ -169,7 +171,8 @@ def print_markdown(rows: list[dict[str, Any]]) -> None:
         print(f"| {r['world']} | {solved} | {wall} | {r['frames'] / 1e6:.2f} M | {100 * r['success']:.0f} % | "
               f"{_fmt(r['time_s'], '.2f')} s | "
               f"{_fmt(r['over_accel'], '.2f')} | {_fmt(r.get('min_time_s'), '.2f')} s | "
-              f"{_fmt(r.get('over_min_time'), '.2f')} | {_fmt(r['max_speed'], '.1f')} m/s | {pid} | {expert} |")
+              f"{_fmt(r.get('over_min_time'), '.2f')} | {_fmt(r.get('path_over_min_time'), '.2f')} | "
+              f"{_fmt(r['max_speed'], '.1f')} m/s | {pid} | {expert} |")
 
 
 def main() -> None:

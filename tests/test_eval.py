@@ -180,6 +180,13 @@ def test_eval_min_time_reference_lies_between_the_accel_bound_and_the_flight(tmp
     assert w["accel_bound_s"] <= w["min_time_s"] < w["mean_time_to_goal_s"]
     assert w["time_over_min_time"] == pytest.approx(w["mean_time_to_goal_s"] / w["min_time_s"])
     assert doc["overall"]["time_over_min_time"] == pytest.approx(w["time_over_min_time"])
+    # the reference's way: both posts lie off the diagonal, so its path is about the straight line, and a
+    # pilot that reached the goal flew at least that far
+    d = default_world()
+    straight = float(np.linalg.norm(d.goal[:2] - d.start[:2])) - d.goal_radius
+    assert straight * 0.99 <= w["min_time_path_m"] <= straight * 1.1
+    assert w["path_over_min_time"] == pytest.approx(w["mean_path_length_m"] / w["min_time_path_m"])
+    assert w["path_over_min_time"] > 0.97 and doc["overall"]["path_over_min_time"] == w["path_over_min_time"]
     plain = eval_main(["--baseline", "pid", "--layout", str(layout), "--episodes", "2"])
     assert "min_time_s" not in plain["worlds"][0] and "time_over_min_time" not in plain["overall"]
 

@@ -36,6 +36,7 @@ def test_in_an_empty_arena_the_point_mass_needs_exactly_the_accel_bound() -> Non
     assert found.time_s == pytest.approx(accel_time_bound(length, V_MAX, A_MAX), rel=0.01)
     assert np.linalg.norm(found.vel[0]) == 0.0  # from hover
     assert np.linalg.norm(found.pos[-1] - w.goal[:2]) <= w.goal_radius * 1.01
+    assert found.path_length_m == pytest.approx(length, rel=0.01)  # straight to the goal disc's edge
 
 
 def test_a_jerk_limit_costs_half_the_acceleration_ramp() -> None:
@@ -76,6 +77,9 @@ def test_round_posts_the_flight_keeps_clear_obeys_the_limits_and_costs_more_than
     assert 2.6 < cross[0] < 4.4  # through the gap between the posts either side of it
     empty = min_time_trajectory(_empty(), A_MAX, V_MAX, FOOTPRINT, j_max=40.0, n=40)
     assert empty is not None and found.time_s > empty.time_s + 0.02  # the swerve costs time
+    # ... and way: its path is the dense flight's length, longer than the straight one
+    assert found.path_length_m == pytest.approx(float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()), rel=2e-3)
+    assert found.path_length_m > empty.path_length_m + 0.02
 
 
 def test_meshes_movers_and_bad_limits_are_refused_and_a_closed_world_has_none() -> None:

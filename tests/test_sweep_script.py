@@ -41,7 +41,8 @@ def test_the_markdown_table_gives_each_world_its_trained_frames(capsys) -> None:
     # frames_after_solve makes the budget differ per world: the table must say how long each one trained
     sweep = _sweep()
     row = {"world": "w", "solved_frames": 150_000, "solved_s": 24.0, "frames": 3_161_600, "success": 1.0,
-           "time_s": 2.38, "over_accel": 1.21, "min_time_s": 2.10, "over_min_time": 1.14, "max_speed": 9.6}
+           "time_s": 2.38, "over_accel": 1.21, "min_time_s": 2.10, "over_min_time": 1.14, "path_over_min_time": 1.07,
+           "max_speed": 9.6}
     sweep.print_markdown([row, {**row, "world": "never", "solved_frames": None, "solved_s": None,
                                 "frames": 5_017_600, "success": 0.0, "time_s": None, "over_accel": None}])
     lines = capsys.readouterr().out.splitlines()
@@ -50,5 +51,6 @@ def test_the_markdown_table_gives_each_world_its_trained_frames(capsys) -> None:
     assert len(cells) == 2 and all(len(c) == len(head) for c in cells)
     col = dict(zip(head, cells[0], strict=True))
     assert col["trained"] == "3.16 M" and col["≥ 95 % after"] == "0.15 M frames" and col["time to goal"] == "2.38 s"
+    assert col["× reference"] == "1.14" and col["path × reference's"] == "1.07"
     never = dict(zip(head, cells[1], strict=True))
     assert never["trained"] == "5.02 M" and never["≥ 95 % after"] == "not within the budget"
