@@ -26,9 +26,12 @@ import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 import tyro
+
+if TYPE_CHECKING:
+    from drone_nav.mintime import MinTimeResult
 
 SCHEMA = "drone_nav.eval/1"
 
@@ -296,7 +299,7 @@ def _overall(rows: list[dict[str, Any]]) -> dict[str, Any]:
                 "hold_collision_rate": wavg("hold_collision_rate")} if "mean_overshoot_m" in rows[0] else {})}
 
 
-def _min_time(world: Any, controller: Any, env_cfg: Any, footprint: float) -> Any:
+def _min_time(world: Any, controller: Any, env_cfg: Any, footprint: float) -> MinTimeResult | None:
     """The world's minimum-time reference for the drone flown (a :class:`drone_nav.mintime.MinTimeResult`), or
     None (movers, meshes, no path, or the solver did not converge: then a warning names the world)."""
     from drone_nav.mintime import airframe_jerk, min_time_trajectory
@@ -426,7 +429,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
                                                      "controller": drone_cfg.controller.to_dict()},
                            "pilots": {}}
     first_flights: dict[str, Any] = {}
-    min_times: dict[int, Any] = {}  # per world, solved once for all pilots
+    min_times: dict[int, MinTimeResult | None] = {}  # per world, solved once for all pilots
     for label, pilot in pilots.items():
         rows = []
         for wi, world in enumerate(worlds):
