@@ -169,6 +169,11 @@ class EnvConfig:
     """How far from the shortest (soft-margin) way from the world's start to its goal a spread-out start may
     lie, m (inf: anywhere in free space). Starting along the way is the 'restart from a demonstration'
     curriculum of Salimans & Chen (2018), with the planner's way as the demonstration."""
+    spread_plain_way: bool = False
+    """With a finite ``spread_width`` and a soft margin (``geodesic_margin``, ``geodesic_weight`` > 0): spread-out
+    starts also lie within ``spread_width`` of the plain shortest way (no margin), not only of the soft-margin way,
+    so that where the two ways part round the posts both get trained, and the policy can learn the shorter one.
+    The progress reward keeps the soft-margin field."""
     spread_flown: bool = False
     """Spread-out starts also lie within ``spread_width`` of where the deterministic policy flew in the last
     evaluation's failed episodes (from the world's start; every 0.1 s of each failed flight), as of two
@@ -203,6 +208,11 @@ class EnvConfig:
         base.in_range(self, "spread_starts", 0.0, 1.0)
         if not isinstance(self.spread_flown, bool):
             raise base.ConfigError(self, "spread_flown", f"must be true or false, got {self.spread_flown!r}")
+        if not isinstance(self.spread_plain_way, bool):
+            raise base.ConfigError(self, "spread_plain_way", f"must be true or false, got {self.spread_plain_way!r}")
+        if self.spread_plain_way and not (self.spread_starts > 0 and math.isfinite(self.spread_width)):
+            raise base.ConfigError(self, "spread_plain_way", "needs spread_starts > 0 and a finite spread_width "
+                                   f"(starts near the ways), got {self.spread_starts} and {self.spread_width}")
         if self.spread_flown and not (self.spread_starts > 0 and math.isfinite(self.spread_width)):
             raise base.ConfigError(self, "spread_flown", "needs spread_starts > 0 and a finite spread_width (starts "
                                    f"near the flights), got {self.spread_starts} and {self.spread_width}")
@@ -227,7 +237,8 @@ class EnvConfig:
         """The same task as evaluation flies it: every episode from the world's start, and returns in the
         paper's terms (straight-line progress), which need no path to the goal (an evaluation world may have
         none). The policy sees the same observations either way."""
-        return dataclasses.replace(self, spread_starts=0.0, spread_flown=False, progress_distance="euclidean")
+        return dataclasses.replace(self, spread_starts=0.0, spread_flown=False, spread_plain_way=False,
+                                   progress_distance="euclidean")
 
     @property
     def uses_geodesic(self) -> bool:

@@ -125,6 +125,10 @@ class NavCore:
         cells = np.zeros((0, 2))
         if cfg.spread_starts > 0:
             way = geo.descent(world.start[:2]) if np.isfinite(cfg.spread_width) else None
+            if way is not None and cfg.spread_plain_way and cfg.geodesic_margin > 0 and cfg.geodesic_weight > 0:
+                plain = GeodesicField(world, self.drone_cfg.airframe.footprint_radius)
+                assert plain.values.shape == geo.values.shape, "the plain and soft fields share the planner's grid"
+                way = np.concatenate([way, plain.descent(world.start[:2])])
             cells = geo.start_cells(cfg.spread_clearance, d_start, world.goal_radius + 0.5, way, cfg.spread_width)
         if len(self._geo_cache) >= 256:
             self._geo_cache.pop(next(iter(self._geo_cache)))
