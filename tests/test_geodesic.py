@@ -257,3 +257,36 @@ def test_default_spread_starts_reach_inside_a_narrow_gap() -> None:
     assert _in_slot(xy).sum() >= 5
     wide, _ = _slot_starts(dataclasses.replace(cfg, spread_clearance=0.3), w)  # the EnvConfig default: none there
     assert not np.any(_in_slot(wide))
+
+
+def _two_gap_world() -> World:
+    """A wall across x = 5 with a 0.9 m slot on the straight line (y = 0) and a 2 m gap at y = 3: the plain shortest
+    way takes the slot, the soft-margin way (0.6 m, weight 3) keeps clear of its posts and goes round by the gap."""
+    ys = np.concatenate([np.arange(0.7, 6.0, 0.5), -np.arange(0.7, 6.0, 0.5)])
+    return _world([(5.0, y, 0.25, 3.0) for y in ys if abs(y - 3.0) > 1.5])
+
+
+def test_spread_plain_way_also_starts_by_the_plain_shortest_way() -> None:
+    """``spread_plain_way``: where the soft-margin way and the plain shortest way part, spread-out starts lie by
+    both (the soft way's cells are all kept); without it, none by the slot the plain way takes."""
+    w = _two_gap_world()
+    soft = GeodesicField(w, FOOTPRINT, soft_margin=0.6, soft_weight=3.0).descent(w.start[:2])
+    plain = GeodesicField(w, FOOTPRINT).descent(w.start[:2])
+    assert soft[:, 0].max() - plain[:, 0].max() > 15  # the two ways part by > 1.5 m at the wall (rows of 0.1 m)
+
+    def cells(**kw: object) -> np.ndarray:
+        cfg = EnvConfig(spread_starts=1.0, spread_width=1.0, spread_clearance=0.1, start_noise=0.0, **kw)
+        return NavCore(w, 4, env_cfg=cfg, seed=1)._geodesic(w)[1]
+
+    def by_slot(c: np.ndarray) -> int:
+        return int(((np.abs(c[:, 0] - 5.0) < 1.0) & (np.abs(c[:, 1]) < 0.3)).sum())
+
+    one, both = cells(), cells(spread_plain_way=True)
+    assert by_slot(one) == 0 and by_slot(both) >= 20
+    assert {tuple(c) for c in np.round(one, 6)} <= {tuple(c) for c in np.round(both, 6)}
+    assert len(cells(spread_plain_way=True, geodesic_margin=0.0)) == len(cells(geodesic_margin=0.0))  # one way
+    assert not EnvConfig(spread_starts=1.0, spread_width=1.0, spread_plain_way=True).for_evaluation().spread_plain_way
+    with pytest.raises(ConfigError, match="spread_plain_way"):
+        EnvConfig(spread_starts=1.0, spread_plain_way=True)  # spread_width inf: no way to be near
+    with pytest.raises(ConfigError, match="spread_plain_way"):
+        EnvConfig(spread_width=1.0, spread_plain_way=True)  # no spread-out starts
