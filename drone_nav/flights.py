@@ -14,6 +14,7 @@ import numpy as np
 
 from drone_nav import task
 from drone_nav.envs.core import NavCore
+from drone_nav.world.solvable import polyline_length
 
 
 class Pilot(Protocol):
@@ -153,7 +154,7 @@ def episode_metrics(f: Flights, i: int, footprint: float) -> dict[str, float | s
         "outcome": task.OUTCOMES[code],
         "success": code == task.ARRIVED,
         "time_s": k * f.dt,
-        "path_length_m": float(np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1).sum()),
+        "path_length_m": polyline_length(p[:, :2]),
         "max_speed_mps": float(speed.max()),
         "mean_speed_mps": float(speed.mean()),
         "energy_proxy": energy,

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from drone_nav.world.layout import World
-from drone_nav.world.solvable import _polyline_length, smoothed_shortest_path
+from drone_nav.world.solvable import polyline_length, smoothed_shortest_path
 
 
 @dataclass(frozen=True)
@@ -56,7 +56,7 @@ class MinTimeResult:
     def path_length_m(self) -> float:
         """Length of the flight's horizontal path from the start to the goal disc's edge, m (the exact
         piecewise-quadratic flight, sampled 50 times per interval)."""
-        return _polyline_length(_dense_points(self.pos, self.vel, self.acc, self.time_s / len(self.acc), 50))
+        return polyline_length(_dense_points(self.pos, self.vel, self.acc, self.time_s / len(self.acc), 50))
 
     def sample(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Positions (K, 2) m, velocities (K, 2) m/s and accelerations (K, 2) m/s^2 of the flight every ``dt`` s

@@ -201,7 +201,8 @@ def _search_astar(free: np.ndarray, s: int, g: int, res: float) -> list[int] | N
     return None
 
 
-def _polyline_length(path: np.ndarray) -> float:
+def polyline_length(path: np.ndarray) -> float:
+    """Length (m) of the polyline through the points ``path`` (N, D) m: the sum of its segments."""
     return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
 
 
@@ -236,7 +237,7 @@ def shortest_path(world: World, drone_radius: float = DEFAULT_DRONE_RADIUS,
         path = np.stack([world.start[:2], world.goal[:2]])
     else:
         path[0], path[-1] = world.start[:2], world.goal[:2]
-    return path, _polyline_length(path)
+    return path, polyline_length(path)
 
 
 def _visible(world: World, a: np.ndarray, bs: np.ndarray, drone_radius: float) -> np.ndarray:
@@ -339,7 +340,7 @@ def smoothed_shortest_path(world: World, drone_radius: float = DEFAULT_DRONE_RAD
     if found is None:
         return None
     path = smooth_path(world, found[0], drone_radius)
-    return path, _polyline_length(path)
+    return path, polyline_length(path)
 
 
 def path_length_lower_bound(world: World, drone_radius: float = DEFAULT_DRONE_RADIUS,
