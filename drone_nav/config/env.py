@@ -206,16 +206,13 @@ class EnvConfig:
             raise base.ConfigError(self, "spread_width", f"must be > 0 m (inf: anywhere), got {self.spread_width!r}")
         base.one_of(self, "progress_distance", PROGRESS_DISTANCES)
         base.in_range(self, "spread_starts", 0.0, 1.0)
-        if not isinstance(self.spread_flown, bool):
-            raise base.ConfigError(self, "spread_flown", f"must be true or false, got {self.spread_flown!r}")
-        if not isinstance(self.spread_plain_way, bool):
-            raise base.ConfigError(self, "spread_plain_way", f"must be true or false, got {self.spread_plain_way!r}")
-        if self.spread_plain_way and not (self.spread_starts > 0 and math.isfinite(self.spread_width)):
-            raise base.ConfigError(self, "spread_plain_way", "needs spread_starts > 0 and a finite spread_width "
-                                   f"(starts near the ways), got {self.spread_starts} and {self.spread_width}")
-        if self.spread_flown and not (self.spread_starts > 0 and math.isfinite(self.spread_width)):
-            raise base.ConfigError(self, "spread_flown", "needs spread_starts > 0 and a finite spread_width (starts "
-                                   f"near the flights), got {self.spread_starts} and {self.spread_width}")
+        for flag, near in (("spread_flown", "the flights"), ("spread_plain_way", "the ways")):
+            on = getattr(self, flag)
+            if not isinstance(on, bool):
+                raise base.ConfigError(self, flag, f"must be true or false, got {on!r}")
+            if on and not (self.spread_starts > 0 and math.isfinite(self.spread_width)):
+                raise base.ConfigError(self, flag, f"needs spread_starts > 0 and a finite spread_width (starts near "
+                                       f"{near}), got {self.spread_starts} and {self.spread_width}")
         base.positive_int(self, "max_episode_steps", "n_rays", "history_stride")
         base.one_of(self, "obs_mode", OBS_MODES)
         if not (isinstance(self.ray_history, int) and self.ray_history >= 0):
