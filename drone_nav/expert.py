@@ -92,6 +92,26 @@ MINTIME_DT = 0.01
 """Sampling interval of the mintime law's planned flights, s."""
 
 
+def mintime_plan(world: World, cfg: ExpertConfig, max_acc: float, max_rate: float
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float] | None:
+    """The mintime law's flight of ``world`` from its start at rest: positions (K, 2) m, velocities (K, 2) m/s and
+    accelerations (K, 2) m/s^2 every :data:`MINTIME_DT` s, and its duration (s), for a drone of horizontal
+    acceleration limit ``max_acc`` m/s^2 and tilt rate ``max_rate`` rad/s (the controller's ``max_acc_xy``,
+    ``max_rate_rp``), with ``cfg``'s ``mintime_*`` fractions, margin and ``speed``; None where there is none (moving
+    cylinders, meshes, no way, or the solver did not converge). Seconds to a minute per world."""
+    if len(world.movers) or len(world.meshes):
+        return None
+    found = None
+    # To half the goal disc's radius, so that a drone a tracking error off its plan still arrives.
+    inner = world.replace(goal_radius=0.5 * world.goal_radius)
+    for n in (cfg.mintime_intervals, round(1.25 * cfg.mintime_intervals)):  # SLSQP sometimes stalls: retry once
+        found = min_time_trajectory(inner, cfg.mintime_acc * max_acc, cfg.speed, cfg.drone_radius + cfg.mintime_margin,
+                                    j_max=cfg.mintime_jerk * airframe_jerk(max_acc, max_rate), n=n)
+        if found is None or found.converged:
+            break
+    return (*found.sample(MINTIME_DT), found.time_s) if found is not None and found.converged else None
+
+
 class ExpertPilot:
     """Cost-to-go pilot for N environments of a :class:`~drone_nav.envs.core.NavCore`
     (see :class:`drone_nav.flights.Pilot`): ``reset(core, ids)`` builds the fields of those
@@ -174,24 +194,12 @@ class ExpertPilot:
 
     def _mintime_plan(self, world: World, max_acc: float, max_rate: float
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float] | None:
-        """The mintime law's flight of ``world`` from its start at rest (positions, velocities, accelerations every
-        ``MINTIME_DT`` s, and its duration), planned once per world and drone; None where there is none (moving
-        cylinders, meshes, no way, or the solver did not converge: the track law flies there)."""
+        """:func:`mintime_plan` of ``world`` for this expert's config, planned once per world and drone (cached)."""
         key = (id(world), max_acc, max_rate)
         hit = self._plans.get(key)
         if hit is not None and hit[0] is world:
             return hit[1]
-        c = self.cfg
-        found = None
-        if not (len(world.movers) or len(world.meshes)):
-            # To half the goal disc's radius, so that a drone a tracking error off its plan still arrives.
-            inner = world.replace(goal_radius=0.5 * world.goal_radius)
-            for n in (c.mintime_intervals, round(1.25 * c.mintime_intervals)):  # SLSQP sometimes stalls: retry once
-                found = min_time_trajectory(inner, c.mintime_acc * max_acc, c.speed, c.drone_radius + c.mintime_margin,
-                                            j_max=c.mintime_jerk * airframe_jerk(max_acc, max_rate), n=n)
-                if found is None or found.converged:
-                    break
-        plan = (*found.sample(MINTIME_DT), found.time_s) if found is not None and found.converged else None
+        plan = mintime_plan(world, self.cfg, max_acc, max_rate)
         if len(self._plans) >= self._cache_size:
             self._plans.pop(next(iter(self._plans)))
         self._plans[key] = (world, plan)

@@ -226,8 +226,10 @@ class BatchSimulation:
         self.userdata[sel, L.S_SP_VALID] = 1.0
 
     def reset(self, ids: np.ndarray | None = None, pos: np.ndarray | None = None,
-              yaw: np.ndarray | None = None) -> None:
-        """Reset simulations ``ids`` (default all) to rest at ``pos`` (n, 3) m with heading ``yaw`` (n,) rad."""
+              yaw: np.ndarray | None = None, vel: np.ndarray | None = None) -> None:
+        """Reset simulations ``ids`` (default all) to ``pos`` (n, 3) m with heading ``yaw`` (n,) rad, level, at rest or
+        moving at ``vel`` (n, 3) m/s world frame (the rotors at hover speed and the controller's state fresh either
+        way)."""
         idx = np.arange(self.nsim) if ids is None else np.asarray(ids, dtype=np.int64)
         if idx.size == 0:
             return
@@ -236,8 +238,13 @@ class BatchSimulation:
         y = np.zeros(n) if yaw is None else np.asarray(yaw, float).reshape(n)
         _check_finite("reset positions", p)
         _check_finite("reset yaw", y)
+        v = None if vel is None else np.asarray(vel, float).reshape(n, 3)
+        if v is not None:
+            _check_finite("reset velocities", v)
         self.batch.reset(idx, stage=mujoco.mjtStage.mjSTAGE_NONE)
         self.qpos[idx, self.adr.qpos:self.adr.qpos + 3] = p
+        if v is not None:
+            self.qvel[idx, self.adr.qvel:self.adr.qvel + 3] = v
         self.qpos[idx, self.adr.qpos + 3] = np.cos(0.5 * y)
         self.qpos[idx, self.adr.qpos + 6] = np.sin(0.5 * y)
         self.userdata[idx, L.S_Z_SP] = p[:, 2]

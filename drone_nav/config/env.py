@@ -181,6 +181,17 @@ class EnvConfig:
     the start reaches only after the batch's cut (``steps_per_env``), e.g. a route off the planner's way, get
     trained too. Nothing changes while every evaluation episode arrives. Needs ``spread_starts`` > 0 and a
     finite ``spread_width`` and one static world; Ray workers do not apply it (the run warns)."""
+    spread_reference: float = 0.0
+    """Share of the spread-out starts taken from a fast flight of the world instead of the way: the position and
+    velocity at a random time of the privileged expert's minimum-time plan (:func:`drone_nav.expert.mintime_plan`,
+    the default :class:`~drone_nav.config.expert.ExpertConfig` at ``speed_limit``: a flight the drone can track),
+    the velocity scaled by a factor drawn in [``spread_reference_slowest``, 1], level and with the controller fresh.
+    The policy meets the states of a fast flight through the gaps, not only those of a drone at rest there: the
+    "restart from a demonstration" of Salimans & Chen (2018) with the plan's whole state as the demonstration (a
+    reset distribution: the policy never sees the plan). Needs ``spread_starts`` > 0 and one static world of
+    cylinders (planned once, seconds to a minute); where no plan converges the way's starts are used (a warning)."""
+    spread_reference_slowest: float = 0.5
+    """Least factor on the plan's velocity of a ``spread_reference`` start (1: the plan's speed), 1."""
     altitude: float | None = None
     """Flight altitude setpoint, m (None: the world's start height)."""
     min_altitude: float = 0.15
@@ -206,6 +217,11 @@ class EnvConfig:
             raise base.ConfigError(self, "spread_width", f"must be > 0 m (inf: anywhere), got {self.spread_width!r}")
         base.one_of(self, "progress_distance", PROGRESS_DISTANCES)
         base.in_range(self, "spread_starts", 0.0, 1.0)
+        base.in_range(self, "spread_reference", 0.0, 1.0)
+        base.in_range(self, "spread_reference_slowest", 0.0, 1.0)
+        if self.spread_reference > 0 and not self.spread_starts > 0:
+            raise base.ConfigError(self, "spread_reference", f"needs spread_starts > 0 (a share of the spread-out "
+                                   f"starts), got spread_starts {self.spread_starts}")
         for flag, near in (("spread_flown", "the flights"), ("spread_plain_way", "the ways")):
             on = getattr(self, flag)
             if not isinstance(on, bool):
@@ -235,6 +251,7 @@ class EnvConfig:
         paper's terms (straight-line progress), which need no path to the goal (an evaluation world may have
         none). The policy sees the same observations either way."""
         return dataclasses.replace(self, spread_starts=0.0, spread_flown=False, spread_plain_way=False,
+                                   spread_reference=0.0,
                                    progress_distance="euclidean")
 
     @property

@@ -38,6 +38,11 @@ class ActionError(ValueError):
     """An action is NaN, infinite or of the wrong shape."""
 
 
+REFERENCE_CLEARANCE = 0.05
+"""m beyond the footprint: a ``spread_reference`` start keeps its start noise only this clear of every obstacle."""
+_PLANS: dict[tuple[int, float, float, float], tuple[World, tuple | None]] = {}
+"""``spread_reference``: the minimum-time plans of the last few worlds (by identity, speed and drone limits), so
+that environments built again on one world (a resumed run, tests) plan once."""
 GUIDE_RADIUS = 0.5
 """m: how far out the ``obs_guide`` direction compares the geodesic field."""
 GUIDE_HEADINGS = 32
@@ -112,6 +117,14 @@ class NavCore:
         if self.env_cfg.uses_geodesic:
             geo, _ = self._geodesic(first)
             self._geo = FieldStack([geo] * nsim)
+        self._reference: tuple[World, np.ndarray, np.ndarray] | None = None
+        """``EnvConfig.spread_reference``: the static world, and its fast flight's start states (positions (K, 2) m,
+        velocities (K, 2) m/s)."""
+        if self.env_cfg.spread_reference > 0:
+            if self.source.dynamic:
+                raise ValueError("EnvConfig.spread_reference needs one static world (this env samples its worlds, and "
+                                 "each would need its own minimum-time plan); set it to 0")
+            self._reference = self._reference_states(first)
 
     def _geodesic(self, world: World) -> tuple[GeodesicField, np.ndarray]:
         """The world's geodesic field and the cells a spread-out start may use (cached by identity)."""
@@ -134,6 +147,34 @@ class NavCore:
             self._geo_cache.pop(next(iter(self._geo_cache)))
         self._geo_cache[id(world)] = (world, geo, cells)
         return geo, cells
+
+    def _reference_states(self, world: World) -> tuple[World, np.ndarray, np.ndarray] | None:
+        """The ``spread_reference`` start states of ``world``: its expert's minimum-time plan every 10 ms, but those
+        within ``goal_radius`` + 0.5 m of the goal (as the way's starts); None (with a warning) where it has none."""
+        import warnings
+
+        from drone_nav.config.expert import ExpertConfig
+        from drone_nav.expert import mintime_plan
+
+        ctrl = self.drone_cfg.controller
+        key = (id(world), self.env_cfg.speed_limit, ctrl.max_acc_xy, ctrl.max_rate_rp)
+        hit = _PLANS.get(key)
+        if hit is not None and hit[0] is world:
+            plan = hit[1]
+        else:
+            plan = mintime_plan(world, ExpertConfig(speed=self.env_cfg.speed_limit), ctrl.max_acc_xy,
+                                ctrl.max_rate_rp)
+            if len(_PLANS) >= 16:
+                _PLANS.pop(next(iter(_PLANS)))
+            _PLANS[key] = (world, plan)
+        if plan is None:
+            warnings.warn(f"EnvConfig.spread_reference: world {world.name!r} has no minimum-time plan (moving "
+                          "cylinders, meshes, no way, or the solver did not converge): its spread-out starts lie "
+                          "along the way alone", stacklevel=3)
+            return None
+        pos, vel = plan[0], plan[1]
+        far = np.linalg.norm(pos - world.goal[:2], axis=1) > world.goal_radius + 0.5
+        return world, np.ascontiguousarray(pos[far]), np.ascontiguousarray(vel[far])
 
     def set_flown(self, xy: np.ndarray | None) -> int:
         """``EnvConfig.spread_flown``: from the next reset on, spread-out starts may also lie within
@@ -264,6 +305,7 @@ class NavCore:
             return self._policy_obs()
         cfg = self.env_cfg
         starts = np.empty((idx.size, 3))
+        vels = np.zeros((idx.size, 3))
         self.curriculum.climb(idx, self.rngs)
         for j, i in enumerate(idx):
             rng = self.rngs[i]
@@ -279,20 +321,29 @@ class NavCore:
                 if self.source.dynamic:
                     self._geo.set(int(i), geo)
                 if cfg.spread_starts > 0 and len(cells) and rng.random() < cfg.spread_starts:
-                    cell = cells[int(rng.integers(len(cells)))]
-                    res = geo.resolution
-                    starts[j, :2] = cell + rng.uniform(-0.5 * res, 0.5 * res, 2)
+                    ref = self._reference
+                    if ref is not None and ref[0] is w and rng.random() < cfg.spread_reference:
+                        k = int(rng.integers(len(ref[1])))
+                        xy = ref[1][k] + noise  # the plan keeps ~0.1 m clear; with its noise a start may not
+                        clear = float(w.clearance(xy, walls=True)[0]) - self._footprint >= REFERENCE_CLEARANCE
+                        starts[j, :2] = xy if clear else ref[1][k]
+                        vels[j, :2] = ref[2][k] * rng.uniform(cfg.spread_reference_slowest, 1.0)
+                    else:
+                        cell = cells[int(rng.integers(len(cells)))]
+                        res = geo.resolution
+                        starts[j, :2] = cell + rng.uniform(-0.5 * res, 0.5 * res, 2)
             if cfg.altitude is not None:
                 starts[j, 2] = cfg.altitude
         if self.perturb is not None:
             self.perturb.reset(idx, self.rngs)
         if self.source.dynamic or (self.perturb is not None and self.perturb.cfg.physical):
             self.sim.set_const(idx)
-        self.sim.reset(idx, pos=starts)
+        moving = bool(vels.any())
+        self.sim.reset(idx, pos=starts, vel=vels if moving else None)
         if self._mocap is not None:
             self._load_movers(idx)
         self.steps[idx] = 0
-        self.u_prev[idx] = 0.0
+        self.u_prev[idx] = np.hypot(vels[:, 0], vels[:, 1]) if moving else 0.0  # U_{t-1}: as if commanded
         self.episode_return[idx] = 0.0
         self.dist_prev[idx] = self.goal_distance(starts, idx)
         fresh = np.zeros(self.nsim, dtype=bool)
