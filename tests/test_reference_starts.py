@@ -3,8 +3,12 @@ of the world (drone_nav.expert.mintime_plan); real MuJoCo."""
 
 from __future__ import annotations
 
+import csv
+from pathlib import Path
+
 import numpy as np
 import pytest
+from conftest import tiny_preset
 
 from drone_nav import task
 from drone_nav.config import ConfigError, DroneConfig
@@ -12,6 +16,8 @@ from drone_nav.config.env import EnvConfig
 from drone_nav.config.world import WorldConfig
 from drone_nav.envs.core import GeneratedWorlds, NavCore
 from drone_nav.sim import BatchSimulation, SetpointError
+from drone_nav.train import main
+from drone_nav.world import save_world
 from drone_nav.world.build import build_model
 from drone_nav.world.layout import World
 
@@ -27,7 +33,8 @@ def world() -> World:
 
 
 def _cfg(**kw: object) -> EnvConfig:
-    base = {"spread_starts": 1.0, "spread_width": 1.0, "spread_reference": 1.0, "start_noise": 0.0}
+    base = {"spread_starts": 1.0, "spread_width": 1.0, "spread_reference": 1.0, "start_noise": 0.0,
+            "spread_reference_after_solve": False}
     return EnvConfig(**{**base, **kw})  # type: ignore[arg-type]
 
 
@@ -117,3 +124,36 @@ def test_bad_settings_are_refused(world: World) -> None:
         core = NavCore(moving, 8, env_cfg=_cfg(), seed=0)
     core.reset()
     np.testing.assert_array_equal(core.sim.vel, 0.0)
+
+
+def test_after_solve_they_wait_to_be_switched_on(world: World) -> None:
+    """spread_reference_after_solve (the default): the starts are the way's, at rest, until set_reference(True),
+    then moving ones appear; set_reference(False) stops them; without spread_reference it is refused."""
+    core = NavCore(world, 64, env_cfg=_cfg(spread_reference_after_solve=True), seed=3)
+    core.reset()
+    np.testing.assert_array_equal(core.sim.vel, 0.0)
+    assert core.set_reference(True)
+    core.reset()
+    assert (np.linalg.norm(core.sim.vel[:, :2], axis=1) > 1.0).mean() > 0.5
+    assert not core.set_reference(False)
+    core.reset()
+    np.testing.assert_array_equal(core.sim.vel, 0.0)
+    with pytest.raises(ValueError, match="spread_reference"):
+        NavCore(world, 2, env_cfg=_cfg(spread_reference=0.0)).set_reference(True)
+    with pytest.raises(ConfigError, match="spread_reference_after_solve"):
+        _cfg(spread_reference_after_solve=1)
+
+
+def test_a_training_run_switches_them_on_at_its_first_solve(tmp_path: Path, world: World) -> None:
+    """The loop switches the fast flight's starts on with the evaluation that first reaches solve_success (here 0,
+    so the first one), and logs it in metrics.csv's reference_starts column."""
+    save_world(world, tmp_path / "w.json")
+    preset = tmp_path / "ref.toml"
+    preset.write_text(tiny_preset(epochs=1, total_frames=480, eval_episodes=2).replace(
+        "[env]\n", '[env]\nprogress_distance = "geodesic"\nspread_starts = 0.5\nspread_width = 1.0\n'
+        "spread_reference = 0.5\n").replace("[ppo]\n", "[ppo]\nsolve_success = 0.0\n"))
+    main(["--preset-file", str(preset), "--world-file", str(tmp_path / "w.json"), "--run-dir", str(tmp_path / "r"),
+          "--no-progress", "--background-eval", "off"])
+    with open(tmp_path / "r" / "metrics.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [r["reference_starts"] for r in rows] == ["1.0", "", ""]

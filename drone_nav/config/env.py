@@ -192,6 +192,12 @@ class EnvConfig:
     cylinders (planned once, seconds to a minute); where no plan converges the way's starts are used (a warning)."""
     spread_reference_slowest: float = 0.5
     """Least factor on the plan's velocity of a ``spread_reference`` start (1: the plan's speed), 1."""
+    spread_reference_after_solve: bool = True
+    """``spread_reference`` starts only once the run's deterministic evaluation has first reached
+    ``PPOConfig.solve_success`` (the training loop switches them on, :meth:`drone_nav.envs.core.NavCore.set_reference`,
+    and plans then): until then the spread-out starts are the way's, exactly as without the option, so the way is
+    found as before, and the fast flight's states are trained while the specialist gets faster. False: from the
+    first batch. Ray workers do not apply it (the run warns)."""
     altitude: float | None = None
     """Flight altitude setpoint, m (None: the world's start height)."""
     min_altitude: float = 0.15
@@ -222,6 +228,9 @@ class EnvConfig:
         if self.spread_reference > 0 and not self.spread_starts > 0:
             raise base.ConfigError(self, "spread_reference", f"needs spread_starts > 0 (a share of the spread-out "
                                    f"starts), got spread_starts {self.spread_starts}")
+        if not isinstance(self.spread_reference_after_solve, bool):
+            raise base.ConfigError(self, "spread_reference_after_solve",
+                                   f"must be true or false, got {self.spread_reference_after_solve!r}")
         for flag, near in (("spread_flown", "the flights"), ("spread_plain_way", "the ways")):
             on = getattr(self, flag)
             if not isinstance(on, bool):

@@ -119,12 +119,14 @@ class NavCore:
             self._geo = FieldStack([geo] * nsim)
         self._reference: tuple[World, np.ndarray, np.ndarray] | None = None
         """``EnvConfig.spread_reference``: the static world, and its fast flight's start states (positions (K, 2) m,
-        velocities (K, 2) m/s)."""
+        velocities (K, 2) m/s), once switched on (:meth:`set_reference`)."""
+        self._reference_on = False
         if self.env_cfg.spread_reference > 0:
             if self.source.dynamic:
                 raise ValueError("EnvConfig.spread_reference needs one static world (this env samples its worlds, and "
                                  "each would need its own minimum-time plan); set it to 0")
-            self._reference = self._reference_states(first)
+            if not self.env_cfg.spread_reference_after_solve:
+                self.set_reference(True)
 
     def _geodesic(self, world: World) -> tuple[GeodesicField, np.ndarray]:
         """The world's geodesic field and the cells a spread-out start may use (cached by identity)."""
@@ -147,6 +149,17 @@ class NavCore:
             self._geo_cache.pop(next(iter(self._geo_cache)))
         self._geo_cache[id(world)] = (world, geo, cells)
         return geo, cells
+
+    def set_reference(self, on: bool) -> bool:
+        """``EnvConfig.spread_reference``: from the next reset on, take that share of the spread-out starts from the
+        world's fast flight (on; planned at the first call, seconds to a minute) or none (off). Returns whether such
+        starts are on (False where the world has no plan)."""
+        if not self.env_cfg.spread_reference > 0:
+            raise ValueError("set_reference needs EnvConfig.spread_reference > 0")
+        if on and self._reference is None:
+            self._reference = self._reference_states(self.worlds[0])
+        self._reference_on = bool(on) and self._reference is not None
+        return self._reference_on
 
     def _reference_states(self, world: World) -> tuple[World, np.ndarray, np.ndarray] | None:
         """The ``spread_reference`` start states of ``world``: its expert's minimum-time plan every 10 ms, but those
@@ -321,7 +334,7 @@ class NavCore:
                 if self.source.dynamic:
                     self._geo.set(int(i), geo)
                 if cfg.spread_starts > 0 and len(cells) and rng.random() < cfg.spread_starts:
-                    ref = self._reference
+                    ref = self._reference if self._reference_on else None
                     if ref is not None and ref[0] is w and rng.random() < cfg.spread_reference:
                         k = int(rng.integers(len(ref[1])))
                         xy = ref[1][k] + noise  # the plan keeps ~0.1 m clear; with its noise a start may not

@@ -69,6 +69,11 @@ class LocalCollection:
         :meth:`~drone_nav.envs.core.NavCore.set_flown`); returns the start cells added."""
         return self.env.base_env.core.set_flown(xy)
 
+    def set_reference(self, on: bool) -> bool:
+        """Switch the ``EnvConfig.spread_reference`` starts on or off (see
+        :meth:`~drone_nav.envs.core.NavCore.set_reference`); returns whether they are on."""
+        return self.env.base_env.core.set_reference(on)
+
     def shutdown(self) -> None:
         """Release the collector."""
         self.collector.shutdown()

@@ -190,12 +190,21 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
         warnings.warn("EnvConfig.spread_flown is not applied on Ray workers: their spread-out starts lie along the "
                       "planner's way alone (collect in this process for starts near the failed flights too)",
                       stacklevel=2)
+    # EnvConfig.spread_reference_after_solve: the fast flight's starts are switched on at the first solve.
+    reference_later = env_cfg.spread_reference > 0 and env_cfg.spread_reference_after_solve
+    if reference_later and opts.ray is not None:
+        warnings.warn("EnvConfig.spread_reference_after_solve is not applied on Ray workers: they never switch the "
+                      "starts from the fast flight on (set spread_reference_after_solve false to have them from the "
+                      "start)", stacklevel=2)
+        reference_later = False
     if opts.ray is not None:
         collection: LocalCollection | RayCollection = RayCollection(
             config["world_source"], config["env"], cfg, learner.actor, opts.ray, config.get("controller"))
     else:
         collection = LocalCollection(world, cfg, env_cfg, learner.actor, hist.iteration, drone_cfg)
     collection.set_obs_stats(learner.stats)
+    if reference_later and hist.solved_frames is not None:  # a resumed run solved before it stopped
+        collection.set_reference(True)  # type: ignore[union-attr]
     # Only now, with everything built and checked, does the run directory appear.
     run.open({**config, "world": world_description(shown), "backend": opts.backend}, hist.iteration)
     if ckpt is not None:
@@ -240,6 +249,8 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
             if hist.solved_frames is None and ev.success >= cfg.solve_success:
                 hist.solved_frames = int(row["frames"])
                 bar.total = cfg.planned_iterations(hist.solved_frames) * cfg.frames_per_batch  # may be sooner
+                if reference_later:
+                    row["reference_starts"] = float(collection.set_reference(True))  # type: ignore[union-attr]
         run.log(row, hist.frames)
         bar.update(cfg.frames_per_batch)
         bar.set_postfix(ret=f"{row['return_mean']:.2f}", succ=f"{row['success']:.2f}",

@@ -28,10 +28,13 @@ METRIC_FIELDS = ["iteration", "frames", "time_s", "fps", "collect_s", "update_s"
                  "loss_critic", "loss_entropy", "entropy", "loss_anchor", "lr", "action_std",
                  *[f"reward/{k}" for k in task.REWARD_TERMS],
                  "eval_success", "eval_collision", "eval_timeout", "eval_return", "eval_time_to_goal",
-                 "broadcast_s", "transfer_s", "worker_collect_s", "policy_lag", "eval_out_of_bounds", "flown_cells"]
+                 "broadcast_s", "transfer_s", "worker_collect_s", "policy_lag", "eval_out_of_bounds", "flown_cells",
+                 "reference_starts"]
 """Columns of metrics.csv (units: s, frames, fractions; ``reward/<term>`` mean weighted reward per step).
 ``time_s`` and ``fps`` count collection and update; ``eval_s`` is the evaluation's own wall time; ``flown_cells``
-the spread-start cells the failed evaluation flights added to this batch's (``EnvConfig.spread_flown``)."""
+the spread-start cells the failed evaluation flights added to this batch's (``EnvConfig.spread_flown``);
+``reference_starts`` is 1 (0: the world has no plan) on the iteration whose evaluation first solved the world, where
+the starts from the fast flight are switched on (``EnvConfig.spread_reference_after_solve``)."""
 
 
 class RunDir:
