@@ -189,7 +189,9 @@ class EnvConfig:
     The policy meets the states of a fast flight through the gaps, not only those of a drone at rest there: the
     "restart from a demonstration" of Salimans & Chen (2018) with the plan's whole state as the demonstration (a
     reset distribution: the policy never sees the plan). Needs ``spread_starts`` > 0 and one static world of
-    cylinders (planned once, seconds to a minute); where no plan converges the way's starts are used (a warning)."""
+    cylinders (planned once, seconds to a minute); where no plan converges the way's starts are used (a warning).
+    Measured (train/README.md, "Then at speed"): once solved, 0.5 made random-700007 fly 3.03 -> 2.70 s; five other
+    random worlds within 0.05 s of before."""
     spread_reference_slowest: float = 0.5
     """Least factor on the plan's velocity of a ``spread_reference`` start (1: the plan's speed), 1."""
     spread_reference_after_solve: bool = True
