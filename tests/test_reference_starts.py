@@ -157,3 +157,12 @@ def test_a_training_run_switches_them_on_at_its_first_solve(tmp_path: Path, worl
     with open(tmp_path / "r" / "metrics.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     assert [r["reference_starts"] for r in rows] == ["1.0", "", ""]
+
+
+def test_a_run_over_sampled_worlds_is_refused_before_its_directory_appears(tmp_path: Path) -> None:
+    preset = tmp_path / "ref.toml"
+    preset.write_text(tiny_preset().replace("[env]\n", '[env]\nspread_starts = 0.5\nspread_reference = 0.5\n')
+                      + '[world]\nstyles = ["random"]\ncount_min = 8\ncount_max = 12\n')
+    with pytest.raises(ConfigError, match="spread_reference"):
+        main(["--preset-file", str(preset), "--run-dir", str(tmp_path / "r"), "--no-progress"])
+    assert not (tmp_path / "r").exists()

@@ -185,6 +185,9 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
     if env_cfg.spread_flown and not isinstance(world, World):
         raise ConfigError(env_cfg, "spread_flown", "starts near the failed evaluation flights need one static "
                           "world (this run samples its worlds from a source); set it false")
+    if env_cfg.spread_reference > 0 and not isinstance(world, World):
+        raise ConfigError(env_cfg, "spread_reference", "starts from the fast flight need one static world (this run "
+                          "samples its worlds from a source, and each would need its own plan); set it to 0")
     flown_on = env_cfg.spread_flown and opts.ray is None
     if env_cfg.spread_flown and not flown_on:
         warnings.warn("EnvConfig.spread_flown is not applied on Ray workers: their spread-out starts lie along the "
