@@ -145,18 +145,27 @@ def test_after_solve_they_wait_to_be_switched_on(world: World) -> None:
 
 
 def test_a_training_run_switches_them_on_at_its_first_solve(tmp_path: Path, world: World) -> None:
-    """The loop switches the fast flight's starts on with the evaluation that first reaches solve_success (here 0,
-    so the first one), and logs it in metrics.csv's reference_starts column."""
+    """The loop switches the fast flight's starts on for the batch two iterations after the evaluation that first
+    reaches solve_success (here 0, so the first one), whether that evaluation flew in turn or beside the next
+    collection, and on resuming; metrics.csv's reference_starts column marks it. The three runs log the same rows."""
     save_world(world, tmp_path / "w.json")
     preset = tmp_path / "ref.toml"
     preset.write_text(tiny_preset(epochs=1, total_frames=480, eval_episodes=2).replace(
         "[env]\n", '[env]\nprogress_distance = "geodesic"\nspread_starts = 0.5\nspread_width = 1.0\n'
         "spread_reference = 0.5\n").replace("[ppo]\n", "[ppo]\nsolve_success = 0.0\n"))
-    main(["--preset-file", str(preset), "--world-file", str(tmp_path / "w.json"), "--run-dir", str(tmp_path / "r"),
-          "--no-progress", "--background-eval", "off"])
-    with open(tmp_path / "r" / "metrics.csv", newline="") as f:
-        rows = list(csv.DictReader(f))
-    assert [r["reference_starts"] for r in rows] == ["1.0", "", ""]
+    common = ["--preset-file", str(preset), "--world-file", str(tmp_path / "w.json"), "--no-progress"]
+    for m in ("off", "on"):
+        main([*common, "--run-dir", str(tmp_path / m), "--background-eval", m])
+    main([*common, "--run-dir", str(tmp_path / "split"), "--background-eval", "off", "--stop-after", "2"])
+    main(["--resume", str(tmp_path / "split"), "--no-progress", "--background-eval", "off"])
+
+    def rows(m: str) -> list[dict[str, str]]:
+        with open(tmp_path / m / "metrics.csv", newline="") as f:
+            return [{k: v for k, v in r.items() if k not in {"time_s", "fps", "collect_s", "update_s", "eval_s"}}
+                    for r in csv.DictReader(f)]
+
+    assert [r["reference_starts"] for r in rows("off")] == ["", "", "1.0"]
+    assert rows("on") == rows("off") == rows("split")
 
 
 def test_a_run_over_sampled_worlds_is_refused_before_its_directory_appears(tmp_path: Path) -> None:

@@ -206,8 +206,6 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
     else:
         collection = LocalCollection(world, cfg, env_cfg, learner.actor, hist.iteration, drone_cfg)
     collection.set_obs_stats(learner.stats)
-    if reference_later and hist.solved_frames is not None:  # a resumed run solved before it stopped
-        collection.set_reference(True)  # type: ignore[union-attr]
     # Only now, with everything built and checked, does the run directory appear.
     run.open({**config, "world": world_description(shown), "backend": opts.backend}, hist.iteration)
     if ckpt is not None:
@@ -252,8 +250,6 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
             if hist.solved_frames is None and ev.success >= cfg.solve_success:
                 hist.solved_frames = int(row["frames"])
                 bar.total = cfg.planned_iterations(hist.solved_frames) * cfg.frames_per_batch  # may be sooner
-                if reference_later:
-                    row["reference_starts"] = float(collection.set_reference(True))  # type: ignore[union-attr]
         run.log(row, hist.frames)
         bar.update(cfg.frames_per_batch)
         bar.set_postfix(ret=f"{row['return_mean']:.2f}", succ=f"{row['success']:.2f}",
@@ -282,11 +278,18 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
 
     flown: np.ndarray | None = None  # the failed flights the collection starts near (spread_flown)
     flown_cells = 0
+    reference_on, reference_row = False, None  # spread_reference_after_solve: switched on, and the row that says so
     it = start - 1
     while (it := it + 1) < cfg.planned_iterations(hist.solved_frames):  # frames_after_solve: may stop sooner
         if flown_on and (now := flown_for(hist, it)) is not flown:
             flown = now
             flown_cells = collection.set_flown(flown)
+        # As the flights: from the batch FLOWN_LAG iterations after the solving one, whether its evaluation flew in
+        # turn or beside the next collection, and on resuming (the same batches either way).
+        if (reference_later and not reference_on and hist.solved_frames is not None
+                and it - FLOWN_LAG >= hist.solved_frames // cfg.frames_per_batch - 1):
+            reference_on = True
+            reference_row = float(collection.set_reference(True))  # type: ignore[union-attr]
         t0 = time.perf_counter()
         data = collect(collection, it, run, hist, bar, before_stop=finish_pending)
         t_collect = time.perf_counter() - t0
@@ -303,6 +306,8 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
         row = log_row(it, cfg, data, losses, learner, collection, hist, t_collect, t_update)
         if flown_on:
             row["flown_cells"] = flown_cells
+        if reference_row is not None:
+            row["reference_starts"], reference_row = reference_row, None
 
         final = it == cfg.planned_iterations(hist.solved_frames) - 1 or (
             opts.stop_after is not None and it + 1 - start >= opts.stop_after)

@@ -33,8 +33,8 @@ METRIC_FIELDS = ["iteration", "frames", "time_s", "fps", "collect_s", "update_s"
 """Columns of metrics.csv (units: s, frames, fractions; ``reward/<term>`` mean weighted reward per step).
 ``time_s`` and ``fps`` count collection and update; ``eval_s`` is the evaluation's own wall time; ``flown_cells``
 the spread-start cells the failed evaluation flights added to this batch's (``EnvConfig.spread_flown``);
-``reference_starts`` is 1 (0: the world has no plan) on the iteration whose evaluation first solved the world, where
-the starts from the fast flight are switched on (``EnvConfig.spread_reference_after_solve``)."""
+``reference_starts`` is 1 (0: the world has no plan) on the first batch with the starts from the fast flight, two
+iterations after the one whose evaluation first solved the world (``EnvConfig.spread_reference_after_solve``)."""
 
 
 class RunDir:
