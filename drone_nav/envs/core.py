@@ -42,7 +42,7 @@ REFERENCE_CLEARANCE = 0.05
 """m beyond the footprint: a ``spread_reference`` start keeps its start noise only this clear of every obstacle."""
 _PLANS: dict[tuple[int, float, float, float], tuple[World, tuple | None]] = {}
 """``spread_reference``: the minimum-time plans of the last few worlds (by identity, speed and drone limits), so
-that environments built again on one world (a resumed run, tests) plan once."""
+that environments built again on one world in one process (the gym and TorchRL wrappers, tests) plan once."""
 GUIDE_RADIUS = 0.5
 """m: how far out the ``obs_guide`` direction compares the geodesic field."""
 GUIDE_HEADINGS = 32
@@ -351,12 +351,11 @@ class NavCore:
             self.perturb.reset(idx, self.rngs)
         if self.source.dynamic or (self.perturb is not None and self.perturb.cfg.physical):
             self.sim.set_const(idx)
-        moving = bool(vels.any())
-        self.sim.reset(idx, pos=starts, vel=vels if moving else None)
+        self.sim.reset(idx, pos=starts, vel=vels)
         if self._mocap is not None:
             self._load_movers(idx)
         self.steps[idx] = 0
-        self.u_prev[idx] = np.hypot(vels[:, 0], vels[:, 1]) if moving else 0.0  # U_{t-1}: as if commanded
+        self.u_prev[idx] = np.hypot(vels[:, 0], vels[:, 1])  # U_{t-1}: 0 at rest, a moving start's as if commanded
         self.episode_return[idx] = 0.0
         self.dist_prev[idx] = self.goal_distance(starts, idx)
         fresh = np.zeros(self.nsim, dtype=bool)

@@ -193,7 +193,7 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
         warnings.warn("EnvConfig.spread_flown is not applied on Ray workers: their spread-out starts lie along the "
                       "planner's way alone (collect in this process for starts near the failed flights too)",
                       stacklevel=2)
-    # EnvConfig.spread_reference_after_solve: the fast flight's starts are switched on at the first solve.
+    # EnvConfig.spread_reference_after_solve: the fast flight's starts come on once solved (in the loop below).
     reference_later = env_cfg.spread_reference > 0 and env_cfg.spread_reference_after_solve
     if reference_later and opts.ray is not None:
         warnings.warn("EnvConfig.spread_reference_after_solve is not applied on Ray workers: they never switch the "
