@@ -41,6 +41,16 @@ class PPOConfig:
     solved early the ~3 M frames in which it keeps getting faster (train/README.md)."""
     solve_success: float = 0.95
     """Deterministic evaluation success that counts as solved for ``frames_after_solve`` (fraction)."""
+    practice_shrink: float = 0.0
+    """Practice first on the map with its cylinders this much thinner, m (each keeps at least half its radius;
+    :meth:`~drone_nav.world.layout.World.shrunk`): the gaps are twice that wider. The evaluations fly the practice
+    map until one reaches ``solve_success`` (or ``practice_frames`` have been collected); from the batch
+    two iterations later on, collection and evaluations fly the map itself, with the same networks and optimiser.
+    best.pt, ``solve_success`` (``frames_after_solve``) and ``--target-success`` count the map's evaluations only;
+    frames count from the run's start, practice included. One static map, collected in this process; 0: off
+    (train/README.md, "Practice on thinner posts")."""
+    practice_frames: int = 2_000_000
+    """``practice_shrink``: the most frames to practise for before moving on to the map itself, frames."""
     epochs: int = 4
     """Passes over each batch per iteration (Table 2 "parameter update times per iteration")."""
     minibatch_size: int = 6_400
@@ -122,6 +132,11 @@ class PPOConfig:
                           "torch_threads")
         base.non_negative_int(self, "seed", "eval_every", "eval_seed", "env_threads", "frames_after_solve")
         base.in_range(self, "solve_success", 0.0, 1.0)
+        base.non_negative(self, "practice_shrink")
+        base.non_negative_int(self, "practice_frames")
+        if self.practice_shrink > 0 and not self.eval_every:
+            raise base.ConfigError(self, "practice_shrink", "needs evaluations to see the practice map solved "
+                                   "(eval_every > 0)")
         if self.frames_after_solve and not self.eval_every:
             raise base.ConfigError(self, "frames_after_solve", "needs evaluations to find the solve (eval_every > 0)")
         base.positive(self, "lr", "init_std")

@@ -127,6 +127,9 @@ class History:
     flown: list[tuple[int, np.ndarray]] = field(default_factory=list)
     """``EnvConfig.spread_flown``: (iteration, failed flights' points (M, 2) m) of the evaluations after that
     iteration, from the one the next batch starts from (:func:`flown_for`) on."""
+    practice_until: int | None = None
+    """``PPOConfig.practice_shrink``: the first iteration that flies the map itself (None: practising, or no
+    practice)."""
 
 
 FLOWN_LAG = 2
@@ -143,6 +146,28 @@ def flown_for(hist: History, it: int) -> np.ndarray | None:
         return None
     del hist.flown[:ready[-1]]
     return hist.flown[0][1]
+
+
+def practice_world(cfg: PPOConfig, world: World | MixedWorlds, config: dict[str, Any],
+                   opts: LoopOptions) -> World | None:
+    """The map to practise on first (``PPOConfig.practice_shrink``: ``world`` with thinner cylinders), or None.
+
+    Raises:
+        ConfigError: practice over sampled worlds, on Ray workers, or after DAgger (refused before the run
+            directory appears).
+    """
+    if cfg.practice_shrink <= 0:
+        return None
+    if not isinstance(world, World):
+        raise ConfigError(cfg, "practice_shrink", "practising on thinner posts needs one static world (this run "
+                          "samples its worlds from a source); set it to 0")
+    if opts.ray is not None:
+        raise ConfigError(cfg, "practice_shrink", "practising on thinner posts needs the collection in this process "
+                          "(not Ray workers); set it to 0 or use --backend local")
+    if "imitation" in config:
+        raise ConfigError(cfg, "practice_shrink", "practising on thinner posts is for PPO from scratch, not after "
+                          "DAgger; set it to 0")
+    return world.shrunk(cfg.practice_shrink)
 
 
 def make_learner(cfg: PPOConfig, obs_dim: int) -> Learner:
@@ -188,6 +213,7 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
     if env_cfg.spread_reference > 0 and not isinstance(world, World):
         raise ConfigError(env_cfg, "spread_reference", "starts from the fast flight need one static world (this run "
                           "samples its worlds from a source, and each would need its own plan); set it to 0")
+    practice = practice_world(cfg, world, config, opts)  # PPOConfig.practice_shrink: the thinner posts, or None
     flown_on = env_cfg.spread_flown and opts.ray is None
     if env_cfg.spread_flown and not flown_on:
         warnings.warn("EnvConfig.spread_flown is not applied on Ray workers: their spread-out starts lie along the "
@@ -200,11 +226,20 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
                       "starts from the fast flight on (set spread_reference_after_solve false to have them from the "
                       "start)", stacklevel=2)
         reference_later = False
+
+    def practising(it: int) -> bool:
+        """Whether batch ``it`` (and its evaluation, but the run's last) flies the practice map."""
+        return practice is not None and (hist.practice_until is None or it < hist.practice_until)
+
+    on_practice = practising(hist.iteration)  # the map the collection and the evaluation worker fly now
+    practice_eval = NavCore(practice, cfg.eval_episodes, env_cfg=env_cfg.for_evaluation(), drone_cfg=drone_cfg,
+                            nthread=cfg.env_threads, seed=cfg.eval_seed) if on_practice else None
     if opts.ray is not None:
         collection: LocalCollection | RayCollection = RayCollection(
             config["world_source"], config["env"], cfg, learner.actor, opts.ray, config.get("controller"))
     else:
-        collection = LocalCollection(world, cfg, env_cfg, learner.actor, hist.iteration, drone_cfg)
+        collection = LocalCollection(practice if on_practice else world, cfg, env_cfg, learner.actor, hist.iteration,
+                                     drone_cfg)
     collection.set_obs_stats(learner.stats)
     # Only now, with everything built and checked, does the run directory appear.
     run.open({**config, "world": world_description(shown), "backend": opts.backend}, hist.iteration)
@@ -217,8 +252,10 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
     # Evaluations but the run's last fly in a worker process beside the next collection (started now, so that
     # its start-up overlaps DAgger or the first collection); an iteration is logged and checkpointed once its
     # evaluation is back, before the next update. The figures are those of flying it in turn.
-    worker = EvalProcess(judged, cfg, env_cfg, drone_cfg) if background_eval(opts, cfg, env_cfg) else None
-    pending: tuple[int, dict[str, Any], Future[tuple[EvalResult, float]], torch.Tensor] | None = None
+    worker = (EvalProcess(practice if on_practice else judged, cfg, env_cfg, drone_cfg)
+              if background_eval(opts, cfg, env_cfg) else None)
+    # (iteration, its row, the evaluation flying, torch's generator state then, whether it flies the practice map)
+    pending: tuple[int, dict[str, Any], Future[tuple[EvalResult, float]], torch.Tensor, bool] | None = None
 
     dagger_summary: dict[str, Any] | None = None
     if "imitation" in config and ckpt is None:
@@ -235,8 +272,10 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
     bar = tqdm(total=cfg.planned_iterations(hist.solved_frames) * cfg.frames_per_batch, initial=hist.frames,
                unit="frame", unit_scale=True, dynamic_ncols=True, disable=not opts.progress)
 
-    def finish(it: int, row: dict[str, Any], ev: EvalResult | None, rng: torch.Tensor | None = None) -> bool:
-        """Log and checkpoint iteration ``it`` (with its evaluation, if any); True when the run should stop."""
+    def finish(it: int, row: dict[str, Any], ev: EvalResult | None, rng: torch.Tensor | None = None,
+               practised: bool = False) -> bool:
+        """Log and checkpoint iteration ``it`` (with its evaluation, if any, of the practice map when ``practised``);
+        True when the run should stop."""
         nonlocal last, last_eval
         if ev is not None:
             last_eval = ev
@@ -245,17 +284,21 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
                        eval_out_of_bounds=ev.out_of_bounds)
             if flown_on:
                 hist.flown.append((it, ev.failed_xy))
-            if opts.target_success is not None and hist.solved_s is None and ev.success >= opts.target_success:
-                hist.solved_s = hist.wall
-            if hist.solved_frames is None and ev.success >= cfg.solve_success:
-                hist.solved_frames = int(row["frames"])
-                bar.total = cfg.planned_iterations(hist.solved_frames) * cfg.frames_per_batch  # may be sooner
+            if practised:  # solved: the map itself from the batch FLOWN_LAG iterations on (as the flights)
+                if hist.practice_until is None and ev.success >= cfg.solve_success:
+                    hist.practice_until = it + FLOWN_LAG
+            else:
+                if opts.target_success is not None and hist.solved_s is None and ev.success >= opts.target_success:
+                    hist.solved_s = hist.wall
+                if hist.solved_frames is None and ev.success >= cfg.solve_success:
+                    hist.solved_frames = int(row["frames"])
+                    bar.total = cfg.planned_iterations(hist.solved_frames) * cfg.frames_per_batch  # may be sooner
         run.log(row, hist.frames)
         bar.update(cfg.frames_per_batch)
         bar.set_postfix(ret=f"{row['return_mean']:.2f}", succ=f"{row['success']:.2f}",
                         coll=f"{row['collision']:.2f}", eval=f"{ev.success:.2f}" if ev else "-", refresh=False)
         last = it + 1
-        checkpoint(run, hist, ev, lambda: state(it + 1, rng))
+        checkpoint(run, hist, ev, lambda: state(it + 1, rng), best=not practised)
         return (opts.stop_after is not None and last - start >= opts.stop_after) or (
             opts.target_success is not None and hist.solved_s is not None)
 
@@ -264,7 +307,7 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
         nonlocal pending, worker
         if pending is None:
             return False
-        it_done, row_done, future, rng = pending
+        it_done, row_done, future, rng, practised = pending
         pending = None
         try:
             ev, row_done["eval_s"] = future.result()
@@ -272,15 +315,28 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
             warnings.warn(f"evaluation worker lost ({err}); evaluating in this process from now on", stacklevel=2)
             worker = None
             loc, scale = collection.obs_norm()
-            ev, row_done["eval_s"] = timed_evaluate(eval_core, PolicyPilot(learner.actor, loc, scale, env_cfg, cfg),
-                                                      cfg.eval_seed)
-        return finish(it_done, row_done, ev, rng)
+            pilot = PolicyPilot(learner.actor, loc, scale, env_cfg, cfg)
+            ev, row_done["eval_s"] = timed_evaluate(practice_eval if practised else eval_core, pilot, cfg.eval_seed)
+        return finish(it_done, row_done, ev, rng, practised)
 
     flown: np.ndarray | None = None  # the failed flights the collection starts near (spread_flown)
     flown_cells = 0
     reference_on, reference_row = False, None  # spread_reference_after_solve: switched on, and the row that says so
     it = start - 1
     while (it := it + 1) < cfg.planned_iterations(hist.solved_frames):  # frames_after_solve: may stop sooner
+        if practice is not None and hist.practice_until is None and hist.frames >= cfg.practice_frames:
+            hist.practice_until = it  # practised long enough: the map itself from this batch on
+        if on_practice and not practising(it):  # on to the map itself: rebuild what flies the practice map
+            if finish_pending():  # an evaluation still flying there is a practice one (as in turn)
+                break
+            on_practice = False
+            collection.shutdown()
+            collection = LocalCollection(world, cfg, env_cfg, learner.actor, it, drone_cfg)
+            collection.set_obs_stats(learner.stats)
+            flown = None  # the new collection has no starts near failed flights yet
+            if worker is not None:
+                worker.shutdown()
+                worker = EvalProcess(judged, cfg, env_cfg, drone_cfg)
         if flown_on and (now := flown_for(hist, it)) is not flown:
             flown = now
             flown_cells = collection.set_flown(flown)
@@ -308,18 +364,21 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
             row["flown_cells"] = flown_cells
         if reference_row is not None:
             row["reference_starts"], reference_row = reference_row, None
+        if practice is not None:
+            row["practice"] = 1.0 if practising(it) else 0.0
 
-        final = it == cfg.planned_iterations(hist.solved_frames) - 1 or (
-            opts.stop_after is not None and it + 1 - start >= opts.stop_after)
-        ev = None
+        run_end = it == cfg.planned_iterations(hist.solved_frames) - 1
+        final = run_end or (opts.stop_after is not None and it + 1 - start >= opts.stop_after)
+        ev, practised = None, False
         if final or (cfg.eval_every and (it + 1) % cfg.eval_every == 0):
             loc, scale = collection.obs_norm()
             if worker is not None and not final:
-                pending = (it, row, worker.submit(learner.actor, loc, scale), torch.get_rng_state())
+                pending = (it, row, worker.submit(learner.actor, loc, scale), torch.get_rng_state(), on_practice)
                 continue
-            ev, row["eval_s"] = timed_evaluate(eval_core, PolicyPilot(learner.actor, loc, scale, env_cfg, cfg),
-                                                 cfg.eval_seed)
-        if finish(it, row, ev):
+            practised = on_practice and not run_end  # the run's last evaluation flies the map itself
+            ev, row["eval_s"] = timed_evaluate(practice_eval if practised else eval_core,
+                                                 PolicyPilot(learner.actor, loc, scale, env_cfg, cfg), cfg.eval_seed)
+        if finish(it, row, ev, practised=practised):
             break
     finish_pending()
     if worker is not None:
@@ -333,6 +392,8 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
     return {"run_dir": str(run.path), "iterations": last, "frames": hist.frames, "time_s": hist.wall,
             "fps": hist.frames / ppo_wall if ppo_wall > 0 else float("nan"),  # PPO frames over PPO time
             "best_success": hist.best_success, "solved_s": hist.solved_s, "solved_frames": hist.solved_frames,
+            **({"practice_frames": min(hist.practice_until or last, last) * cfg.frames_per_batch}
+               if practice is not None else {}),
             "last_eval": last_eval.to_dict() if last_eval else None, "backend": opts.backend,
             **({"dagger": dagger_summary} if dagger_summary else {})}
 
@@ -454,12 +515,14 @@ def background_eval(opts: LoopOptions, cfg: PPOConfig, env_cfg: EnvConfig) -> bo
     return (os.cpu_count() or 1) >= 2 and cfg.eval_episodes * env_cfg.max_episode_steps >= BACKGROUND_EVAL_FRAMES
 
 
-def checkpoint(run: RunDir, hist: History, ev: EvalResult | None, state: Callable[[], dict[str, Any]]) -> None:
-    """``best.pt`` on a new best evaluation (success, then time to goal), then ``latest.pt`` (``state()``
-    builds the checkpoint dict); the reward curve is redrawn after each evaluation."""
+def checkpoint(run: RunDir, hist: History, ev: EvalResult | None, state: Callable[[], dict[str, Any]],
+               best: bool = True) -> None:
+    """``best.pt`` on a new best evaluation (success, then time to goal; not when ``best`` is false: a practice
+    map's), then ``latest.pt`` (``state()`` builds the checkpoint dict); the reward curve is redrawn after each
+    evaluation."""
     t_goal = ev.mean_time_to_goal if ev is not None and math.isfinite(ev.mean_time_to_goal) else math.inf
-    if ev is not None and (ev.success > hist.best_success or (ev.success == hist.best_success
-                                                              and t_goal < hist.best_time)):
+    if best and ev is not None and (ev.success > hist.best_success or (ev.success == hist.best_success
+                                                                       and t_goal < hist.best_time)):
         hist.best_success, hist.best_time = ev.success, t_goal
         run.save("best.pt", state())
     run.save("latest.pt", state())
@@ -480,7 +543,7 @@ def checkpoint_state(config: dict[str, Any], shown: World, learner: Learner, his
             **({"anchor": learner.anchor.state_dict()} if learner.anchor is not None else {}),
             "history": {"returns": torch.tensor(hist.returns, dtype=torch.float64),
                         "best_success": hist.best_success, "best_time": hist.best_time, "solved_s": hist.solved_s,
-                        "solved_frames": hist.solved_frames,
+                        "solved_frames": hist.solved_frames, "practice_until": hist.practice_until,
                         "flown": [(k, torch.as_tensor(xy, dtype=torch.float64)) for k, xy in hist.flown]}}
 
 
@@ -496,7 +559,7 @@ def restore(path: Path, ckpt: dict[str, Any], learner: Learner) -> History:
         return History(iteration=int(ckpt["iteration"]), frames=int(ckpt["frames"]), wall=float(ckpt["wall_time"]),
                        returns=hist["returns"].tolist(), best_success=float(hist["best_success"]),
                        best_time=float(hist.get("best_time", math.inf)), solved_s=hist.get("solved_s"),
-                       solved_frames=hist.get("solved_frames"),
+                       solved_frames=hist.get("solved_frames"), practice_until=hist.get("practice_until"),
                        flown=[(int(k), xy.numpy()) for k, xy in hist.get("flown", [])])
 
 

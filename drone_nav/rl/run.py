@@ -29,12 +29,14 @@ METRIC_FIELDS = ["iteration", "frames", "time_s", "fps", "collect_s", "update_s"
                  *[f"reward/{k}" for k in task.REWARD_TERMS],
                  "eval_success", "eval_collision", "eval_timeout", "eval_return", "eval_time_to_goal",
                  "broadcast_s", "transfer_s", "worker_collect_s", "policy_lag", "eval_out_of_bounds", "flown_cells",
-                 "reference_starts"]
+                 "reference_starts", "practice"]
 """Columns of metrics.csv (units: s, frames, fractions; ``reward/<term>`` mean weighted reward per step).
 ``time_s`` and ``fps`` count collection and update; ``eval_s`` is the evaluation's own wall time; ``flown_cells``
 the spread-start cells the failed evaluation flights added to this batch's (``EnvConfig.spread_flown``);
 ``reference_starts`` is 1 (0: the world has no plan) on the first batch with the starts from the fast flight, two
-iterations after the one whose evaluation first solved the world (``EnvConfig.spread_reference_after_solve``)."""
+iterations after the one whose evaluation first solved the world (``EnvConfig.spread_reference_after_solve``);
+``practice`` is 1 on a batch (and its evaluation, but the run's last) that flew the practice map, 0 after
+(``PPOConfig.practice_shrink``; empty without practice)."""
 
 
 class RunDir:

@@ -8,6 +8,7 @@ read-only, so a world can be shared between environments without copies.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -239,6 +240,20 @@ class World:
     def replace(self, **changes: object) -> World:
         """A validated copy with some fields changed (``dataclasses.replace``)."""
         return dataclasses.replace(self, **changes)  # type: ignore[arg-type]
+
+    def shrunk(self, by: float) -> World:
+        """A copy whose static cylinders are ``by`` m thinner (each keeps at least half its radius), named
+        ``"<name> (shrunk by <by> m)"``; movers and meshes are kept as they are. ``PPOConfig.practice_shrink``
+        trains on it first: its gaps are ``2 by`` m wider.
+
+        Raises:
+            WorldError: ``by`` is not a finite number >= 0.
+        """
+        if isinstance(by, bool) or not (isinstance(by, (int, float)) and math.isfinite(by) and by >= 0):
+            raise WorldError(f"a cylinder shrink must be a finite number of metres >= 0, got {by!r}")
+        cyl = self.cylinders.copy()
+        cyl[:, 2] = np.maximum(cyl[:, 2] - by, 0.5 * cyl[:, 2])
+        return self.with_cylinders(cyl, name=f"{self.name} (shrunk by {by:g} m)")
 
     def clearance(self, points_xy: np.ndarray, walls: bool = False) -> np.ndarray:
         """Horizontal distance from points to the nearest obstacle surface.

@@ -1,0 +1,121 @@
+"""``PPOConfig.practice_shrink``: a run practises on its map with thinner posts, then trains on the map itself; real
+MuJoCo, tiny runs."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import tiny_preset
+
+from drone_nav.config import ConfigError
+from drone_nav.config.ppo import PPOConfig
+from drone_nav.rl.checkpoint import load_checkpoint
+from drone_nav.train import main
+from drone_nav.world import WorldError, save_world
+from drone_nav.world.layout import World
+
+UNTIMED = {"time_s", "fps", "collect_s", "update_s", "eval_s"}
+
+
+@pytest.fixture(scope="module")
+def world() -> World:
+    """A gate between two 0.25 m posts 2 m apart, and a thin post (0.1 m) beside it."""
+    return World(name="gate", bounds=np.array([-2.0, -4.0, 10.0, 4.0]), start=np.array([0.0, 0.0, 1.0]),
+                 goal=np.array([6.0, 0.0, 1.0]), goal_radius=0.5,
+                 cylinders=np.array([[3.0, 1.0, 0.25, 3.0], [3.0, -1.0, 0.25, 3.0], [4.5, 2.5, 0.1, 3.0]]))
+
+
+def test_shrunk_thins_the_posts_and_keeps_everything_else(world: World) -> None:
+    thin = world.shrunk(0.15)
+    np.testing.assert_allclose(thin.cylinders[:, 2], [0.125, 0.125, 0.05])  # each keeps half its radius
+    np.testing.assert_array_equal(thin.cylinders[:, [0, 1, 3]], world.cylinders[:, [0, 1, 3]])
+    assert (thin.start == world.start).all() and (thin.goal == world.goal).all() and thin.bounds.tolist() == \
+        world.bounds.tolist() and thin.goal_radius == world.goal_radius
+    assert thin.name == "gate (shrunk by 0.15 m)"
+    np.testing.assert_allclose(world.shrunk(0.075).cylinders[:, 2], [0.175, 0.175, 0.05])
+    np.testing.assert_array_equal(world.shrunk(0.0).cylinders, world.cylinders)
+    for bad in (-0.1, float("nan"), float("inf"), True, "0.1"):
+        with pytest.raises(WorldError, match="shrink"):
+            world.shrunk(bad)  # type: ignore[arg-type]
+
+
+def test_bad_settings_are_refused() -> None:
+    for kw, field in (({"practice_shrink": -0.1}, "practice_shrink"), ({"practice_shrink": float("nan")},
+                      "practice_shrink"), ({"practice_frames": -1}, "practice_frames"),
+                      ({"practice_shrink": 0.1, "eval_every": 0}, "practice_shrink")):
+        with pytest.raises(ConfigError, match=field):
+            PPOConfig(**kw)  # type: ignore[arg-type]
+
+
+def _preset(tmp_path: Path, **ppo: object) -> Path:
+    preset = tmp_path / "practice.toml"
+    lines = "".join(f"{k} = {json.dumps(v)}\n" for k, v in ppo.items())
+    preset.write_text(tiny_preset(epochs=1, total_frames=960, eval_episodes=2).replace("[ppo]\n", "[ppo]\n" + lines))
+    return preset
+
+
+def _rows(run: Path) -> list[dict[str, str]]:
+    with open(run / "metrics.csv", newline="") as f:
+        return [{k: v for k, v in r.items() if k not in UNTIMED} for r in csv.DictReader(f)]
+
+
+def test_a_run_practises_until_the_practice_map_is_solved(tmp_path: Path, world: World) -> None:
+    """With solve_success 0 the first evaluation (after batch 0, of the practice map) solves it: batches 0 and 1 fly
+    the practice map, the rest the map itself. In turn, beside the collection, and stopped then resumed mid-practice,
+    the runs log the same rows; best.pt and the solve count the map's evaluations only."""
+    save_world(world, tmp_path / "w.json")
+    preset = _preset(tmp_path, practice_shrink=0.15, solve_success=0.0)
+    common = ["--preset-file", str(preset), "--world-file", str(tmp_path / "w.json"), "--no-progress"]
+    summary = {m: main([*common, "--run-dir", str(tmp_path / m), "--background-eval", m]) for m in ("off", "on")}
+    main([*common, "--run-dir", str(tmp_path / "split"), "--background-eval", "off", "--stop-after", "1"])
+    main(["--resume", str(tmp_path / "split"), "--no-progress", "--background-eval", "off"])
+    rows = _rows(tmp_path / "off")
+    assert [r["practice"] for r in rows] == ["1.0", "1.0", "0.0", "0.0", "0.0", "0.0"]
+    assert _rows(tmp_path / "on") == rows == _rows(tmp_path / "split")
+    assert summary["off"]["practice_frames"] == 2 * 160
+    assert summary["off"]["solved_frames"] == 3 * 160  # the map's first evaluation, not the practice map's
+    best = load_checkpoint(tmp_path / "off" / "checkpoints" / "best.pt")
+    assert best["iteration"] >= 3 and best["history"]["practice_until"] == 2
+    assert best["world"]["name"] == "gate"
+
+
+def test_practice_flies_the_thinner_posts(tmp_path: Path, world: World) -> None:
+    """The practice map is what the batches fly: a drone parked against a post's true surface (inside its C-space
+    disc) collides on the map itself, not on the practice map."""
+    from drone_nav.config.env import EnvConfig
+    from drone_nav.envs.core import NavCore
+
+    thin = world.shrunk(0.15)
+    against = np.array([[3.0 - 0.25 - 0.2, 1.0, 1.0]])  # 0.2 m from the post's surface (0.35 m from the thin one's)
+    outcomes = {}
+    for name, w in (("map", world), ("practice", thin)):
+        core = NavCore(w, 1, env_cfg=EnvConfig(start_noise=0.0))
+        core.reset()
+        core.sim.reset(pos=against)
+        code = [core.step(np.zeros((1, 2)))[3][0] for _ in range(10)]
+        outcomes[name] = max(code)
+    from drone_nav import task
+
+    assert outcomes == {"map": task.COLLISION, "practice": 0}
+
+
+def test_the_practice_ends_after_practice_frames(tmp_path: Path, world: World) -> None:
+    """Never solved (solve_success 1.0 on 2 episodes of a tiny run), the practice ends once practice_frames have been
+    collected: here after 2 batches."""
+    save_world(world, tmp_path / "w.json")
+    preset = _preset(tmp_path, practice_shrink=0.15, practice_frames=320, solve_success=1.0)
+    main(["--preset-file", str(preset), "--world-file", str(tmp_path / "w.json"), "--no-progress", "--run-dir",
+          str(tmp_path / "r"), "--background-eval", "off"])
+    assert [r["practice"] for r in _rows(tmp_path / "r")] == ["1.0", "1.0", "0.0", "0.0", "0.0", "0.0"]
+
+
+def test_practice_over_sampled_worlds_is_refused_before_its_directory_appears(tmp_path: Path) -> None:
+    preset = _preset(tmp_path, practice_shrink=0.1)
+    preset.write_text(preset.read_text() + '[world]\nstyles = ["random"]\ncount_min = 8\ncount_max = 12\n')
+    with pytest.raises(ConfigError, match="practice_shrink"):
+        main(["--preset-file", str(preset), "--run-dir", str(tmp_path / "r"), "--no-progress"])
+    assert not (tmp_path / "r").exists()
