@@ -98,10 +98,11 @@ def sweep_world(world: Path, args: argparse.Namespace) -> dict[str, Any]:
 
 
 def first_solve(metrics: Path, target: float) -> tuple[int, float] | None:
-    """(frames, wall s) of the first logged evaluation with success >= ``target`` in a run's metrics.csv."""
+    """(frames, wall s) of the first logged evaluation of the map (not of a practice map, ``PPOConfig.practice_shrink``)
+    with success >= ``target`` in a run's metrics.csv."""
     with metrics.open() as f:
         for rec in csv.DictReader(f):
-            if rec.get("eval_success") and float(rec["eval_success"]) >= target:
+            if rec.get("eval_success") and rec.get("practice") != "1.0" and float(rec["eval_success"]) >= target:
                 return int(rec["frames"]), float(rec["time_s"])
     return None
 

@@ -376,6 +376,8 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
                 pending = (it, row, worker.submit(learner.actor, loc, scale), torch.get_rng_state(), on_practice)
                 continue
             practised = on_practice and not run_end  # the run's last evaluation flies the map itself
+            if on_practice and run_end:
+                row["practice"] = 0.0  # (the column tells which map a row's evaluation flew)
             ev, row["eval_s"] = timed_evaluate(practice_eval if practised else eval_core,
                                                  PolicyPilot(learner.actor, loc, scale, env_cfg, cfg), cfg.eval_seed)
         if finish(it, row, ev, practised=practised):

@@ -35,8 +35,9 @@ METRIC_FIELDS = ["iteration", "frames", "time_s", "fps", "collect_s", "update_s"
 the spread-start cells the failed evaluation flights added to this batch's (``EnvConfig.spread_flown``);
 ``reference_starts`` is 1 (0: the world has no plan) on the first batch with the starts from the fast flight, two
 iterations after the one whose evaluation first solved the world (``EnvConfig.spread_reference_after_solve``);
-``practice`` is 1 on a batch (and its evaluation, but the run's last) that flew the practice map, 0 after
-(``PPOConfig.practice_shrink``; empty without practice)."""
+``practice`` is 1 on a row whose batch and evaluation flew the practice map, 0 on the map itself
+(``PPOConfig.practice_shrink``; empty without practice): the run's last evaluation always flies the map itself, so
+a run that ends while practising has 0 on its last row."""
 
 
 class RunDir:
