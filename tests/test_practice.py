@@ -13,6 +13,7 @@ from conftest import tiny_preset
 
 from drone_nav.config import ConfigError
 from drone_nav.config.ppo import PPOConfig
+from drone_nav.rl import loop
 from drone_nav.rl.checkpoint import load_checkpoint
 from drone_nav.train import main
 from drone_nav.world import WorldError, save_world
@@ -63,14 +64,32 @@ def _rows(run: Path) -> list[dict[str, str]]:
         return [{k: v for k, v in r.items() if k not in UNTIMED} for r in csv.DictReader(f)]
 
 
-def test_a_run_practises_until_the_practice_map_is_solved(tmp_path: Path, world: World) -> None:
+def test_a_run_practises_until_the_practice_map_is_solved(tmp_path: Path, world: World,
+                                                          monkeypatch: pytest.MonkeyPatch) -> None:
     """With solve_success 0 the first evaluation (after batch 0, of the practice map) solves it: batches 0 and 1 fly
     the practice map, the rest the map itself. In turn, beside the collection, and stopped then resumed mid-practice,
     the runs log the same rows; best.pt and the solve count the map's evaluations only."""
+    built: list[tuple[str, str]] = []  # (what, the name of the world it flies), as the loop builds them
+
+    class Collection(loop.LocalCollection):
+        def __init__(self, w: World, *args: object, **kw: object) -> None:
+            built.append(("collection", w.name))
+            super().__init__(w, *args, **kw)  # type: ignore[arg-type]
+
+    class Worker(loop.EvalProcess):
+        def __init__(self, w: World, *args: object, **kw: object) -> None:
+            built.append(("worker", w.name))
+            super().__init__(w, *args, **kw)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(loop, "LocalCollection", Collection)
+    monkeypatch.setattr(loop, "EvalProcess", Worker)
     save_world(world, tmp_path / "w.json")
     preset = _preset(tmp_path, practice_shrink=0.15, solve_success=0.0)
     common = ["--preset-file", str(preset), "--world-file", str(tmp_path / "w.json"), "--no-progress"]
     summary = {m: main([*common, "--run-dir", str(tmp_path / m), "--background-eval", m]) for m in ("off", "on")}
+    thin = "gate (shrunk by 0.15 m)"
+    assert built == [("collection", thin), ("collection", "gate"),  # in turn
+                     ("collection", thin), ("worker", thin), ("collection", "gate"), ("worker", "gate")]
     main([*common, "--run-dir", str(tmp_path / "split"), "--background-eval", "off", "--stop-after", "1"])
     main(["--resume", str(tmp_path / "split"), "--no-progress", "--background-eval", "off"])
     rows = _rows(tmp_path / "off")

@@ -37,6 +37,16 @@ def test_first_solve_is_the_first_logged_evaluation_at_the_target(tmp_path: Path
     assert sweep.first_solve(never, 0.95) is None
 
 
+def test_first_solve_skips_the_practice_map(tmp_path: Path) -> None:
+    # PPOConfig.practice_shrink: the evaluations of the practice map (practice = 1) are not the map's solve
+    m = tmp_path / "p.csv"
+    with m.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["iteration", "frames", "time_s", "eval_success", "practice"])
+        w.writerows([(0, 100, 1.0, "1.0", "1.0"), (1, 200, 2.0, "0.0", "0.0"), (2, 300, 3.0, "0.97", "0.0")])
+    assert _sweep().first_solve(m, 0.95) == (300, 3.0)
+
+
 def test_the_markdown_table_gives_each_world_its_trained_frames(capsys) -> None:
     # frames_after_solve makes the budget differ per world: the table must say how long each one trained
     sweep = _sweep()
