@@ -123,13 +123,29 @@ def test_practice_flies_the_thinner_posts(tmp_path: Path, world: World) -> None:
 
 
 def test_the_practice_ends_after_practice_frames(tmp_path: Path, world: World) -> None:
-    """Never solved (solve_success 1.0 on 2 episodes of a tiny run), the practice ends once practice_frames have been
-    collected: here after 2 batches."""
+    """Never solved (solve_success 1.0 on 2 episodes of 0.8 s: the goal is 6 m away), the practice ends once
+    practice_frames have been collected: here after 2 batches; with practice_after, it starts that late."""
     save_world(world, tmp_path / "w.json")
-    preset = _preset(tmp_path, practice_shrink=0.15, practice_frames=320, solve_success=1.0)
-    main(["--preset-file", str(preset), "--world-file", str(tmp_path / "w.json"), "--no-progress", "--run-dir",
-          str(tmp_path / "r"), "--background-eval", "off"])
-    assert [r["practice"] for r in _rows(tmp_path / "r")] == ["1.0", "1.0", "0.0", "0.0", "0.0", "0.0"]
+    common = ["--world-file", str(tmp_path / "w.json"), "--no-progress", "--background-eval", "off"]
+    for name, after, practised in (("now", 0, ["1.0", "1.0", "0.0", "0.0", "0.0", "0.0"]),
+                                   ("later", 320, ["0.0", "0.0", "1.0", "1.0", "0.0", "0.0"])):
+        preset = _preset(tmp_path, practice_shrink=0.15, practice_frames=320, practice_after=after, solve_success=1.0)
+        summary = main(["--preset-file", str(preset), *common, "--run-dir", str(tmp_path / name)])
+        assert [r["practice"] for r in _rows(tmp_path / name)] == practised
+        assert summary["practice_frames"] == 320 and summary["solved_frames"] is None
+
+
+def test_a_map_solved_before_practice_after_is_never_practised(tmp_path: Path, world: World) -> None:
+    """Solved by its first evaluation (solve_success 0), before practice_after: the run is the run without practice,
+    row for row."""
+    save_world(world, tmp_path / "w.json")
+    common = ["--world-file", str(tmp_path / "w.json"), "--no-progress", "--background-eval", "off"]
+    for name, shrink in (("plain", 0.0), ("practice", 0.15)):
+        preset = _preset(tmp_path, practice_shrink=shrink, practice_after=320, solve_success=0.0)
+        main(["--preset-file", str(preset), *common, "--run-dir", str(tmp_path / name)])
+    practised = _rows(tmp_path / "practice")
+    assert [r.pop("practice") for r in practised] == ["0.0"] * 6
+    assert practised == [{k: v for k, v in r.items() if k != "practice"} for r in _rows(tmp_path / "plain")]
 
 
 def test_practice_over_sampled_worlds_is_refused_before_its_directory_appears(tmp_path: Path) -> None:

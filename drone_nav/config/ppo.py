@@ -42,15 +42,18 @@ class PPOConfig:
     solve_success: float = 0.95
     """Deterministic evaluation success that counts as solved for ``frames_after_solve`` (fraction)."""
     practice_shrink: float = 0.0
-    """Practice first on the map with its cylinders this much thinner, m (each keeps at least half its radius;
-    :meth:`~drone_nav.world.layout.World.shrunk`): the gaps are twice that wider. The evaluations fly the practice
-    map until one reaches ``solve_success`` (or ``practice_frames`` have been collected); from the batch
-    two iterations later on, collection and evaluations fly the map itself, with the same networks and optimiser.
-    best.pt, ``solve_success`` (``frames_after_solve``) and ``--target-success`` count the map's evaluations only;
-    frames count from the run's start, practice included. One static map, collected in this process; 0: off
-    (train/README.md, "Practice on thinner posts")."""
+    """A map not solved after ``practice_after`` frames is practised with its cylinders this much thinner, m (each
+    keeps at least half its radius; :meth:`~drone_nav.world.layout.World.shrunk`): its gaps are twice that wider.
+    Collection and evaluations fly the practice map until one of its evaluations reaches ``solve_success`` (or for
+    ``practice_frames``); from the batch two iterations later on they fly the map itself again, with the same
+    networks and optimiser. best.pt, ``solve_success`` (``frames_after_solve``) and ``--target-success`` count the
+    map's evaluations only; frames count from the run's start, practice included. One static map, collected in
+    this process; 0: off (train/README.md, "Practice on thinner posts")."""
+    practice_after: int = 0
+    """``practice_shrink``: frames on the map itself before the practice starts if the map is not solved by then
+    (judged by the evaluations two iterations back), frames; 0: practise from the start."""
     practice_frames: int = 2_000_000
-    """``practice_shrink``: the most frames to practise for before moving on to the map itself, frames."""
+    """``practice_shrink``: the most frames to practise for before going back to the map itself, frames."""
     epochs: int = 4
     """Passes over each batch per iteration (Table 2 "parameter update times per iteration")."""
     minibatch_size: int = 6_400
@@ -133,7 +136,7 @@ class PPOConfig:
         base.non_negative_int(self, "seed", "eval_every", "eval_seed", "env_threads", "frames_after_solve")
         base.in_range(self, "solve_success", 0.0, 1.0)
         base.non_negative(self, "practice_shrink")
-        base.non_negative_int(self, "practice_frames")
+        base.non_negative_int(self, "practice_frames", "practice_after")
         if self.practice_shrink > 0 and not self.eval_every:
             raise base.ConfigError(self, "practice_shrink", "needs evaluations to see the practice map solved "
                                    "(eval_every > 0)")

@@ -127,9 +127,11 @@ class History:
     flown: list[tuple[int, np.ndarray]] = field(default_factory=list)
     """``EnvConfig.spread_flown``: (iteration, failed flights' points (M, 2) m) of the evaluations after that
     iteration, from the one the next batch starts from (:func:`flown_for`) on."""
+    practice_from: int | None = None
+    """``PPOConfig.practice_shrink``: the first iteration that flies the practice map (None: not (yet) practising)."""
     practice_until: int | None = None
-    """``PPOConfig.practice_shrink``: the first iteration that flies the map itself (None: practising, or no
-    practice)."""
+    """``PPOConfig.practice_shrink``: the first iteration after the practice that flies the map itself again (None:
+    practising, or no practice)."""
 
 
 FLOWN_LAG = 2
@@ -229,11 +231,35 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
 
     def practising(it: int) -> bool:
         """Whether batch ``it`` (and its evaluation, but the run's last) flies the practice map."""
-        return practice is not None and (hist.practice_until is None or it < hist.practice_until)
+        return (practice is not None and hist.practice_from is not None and hist.practice_from <= it
+                and (hist.practice_until is None or it < hist.practice_until))
 
+    def plan_practice(it: int) -> None:
+        """Before batch ``it``: start or end the practice (``PPOConfig.practice_after``, ``practice_frames``)."""
+        if practice is None:
+            return
+        # Not solved by practice_after frames (judged by the evaluations FLOWN_LAG iterations back, as the flights,
+        # so that a run evaluating in turn and one evaluating beside the collection decide alike): practise from
+        # this batch on, until the practice map is solved or for practice_frames at most.
+        if (hist.practice_from is None and it * cfg.frames_per_batch >= cfg.practice_after
+                and (hist.solved_frames is None or hist.solved_frames > (it - 1) * cfg.frames_per_batch)):
+            hist.practice_from = it
+        if (hist.practice_from is not None and hist.practice_until is None
+                and (it - hist.practice_from) * cfg.frames_per_batch >= cfg.practice_frames):
+            hist.practice_until = it  # practised long enough: the map itself from this batch on
+
+    evals: dict[str, NavCore] = {}  # the practice map's evaluation env, built when first needed
+
+    def eval_env(practised: bool) -> NavCore:
+        if not practised:
+            return eval_core
+        if "practice" not in evals:
+            evals["practice"] = NavCore(practice, cfg.eval_episodes, env_cfg=env_cfg.for_evaluation(),
+                                        drone_cfg=drone_cfg, nthread=cfg.env_threads, seed=cfg.eval_seed)
+        return evals["practice"]
+
+    plan_practice(hist.iteration)
     on_practice = practising(hist.iteration)  # the map the collection and the evaluation worker fly now
-    practice_eval = NavCore(practice, cfg.eval_episodes, env_cfg=env_cfg.for_evaluation(), drone_cfg=drone_cfg,
-                            nthread=cfg.env_threads, seed=cfg.eval_seed) if on_practice else None
     if opts.ray is not None:
         collection: LocalCollection | RayCollection = RayCollection(
             config["world_source"], config["env"], cfg, learner.actor, opts.ray, config.get("controller"))
@@ -252,8 +278,8 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
     # Evaluations but the run's last fly in a worker process beside the next collection (started now, so that
     # its start-up overlaps DAgger or the first collection); an iteration is logged and checkpointed once its
     # evaluation is back, before the next update. The figures are those of flying it in turn.
-    worker = (EvalProcess(practice if on_practice else judged, cfg, env_cfg, drone_cfg)
-              if background_eval(opts, cfg, env_cfg) else None)
+    worker = EvalProcess(practice if on_practice else judged, cfg, env_cfg, drone_cfg) if background_eval(
+        opts, cfg, env_cfg) else None
     # (iteration, its row, the evaluation flying, torch's generator state then, whether it flies the practice map)
     pending: tuple[int, dict[str, Any], Future[tuple[EvalResult, float]], torch.Tensor, bool] | None = None
 
@@ -316,7 +342,7 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
             worker = None
             loc, scale = collection.obs_norm()
             pilot = PolicyPilot(learner.actor, loc, scale, env_cfg, cfg)
-            ev, row_done["eval_s"] = timed_evaluate(practice_eval if practised else eval_core, pilot, cfg.eval_seed)
+            ev, row_done["eval_s"] = timed_evaluate(eval_env(practised), pilot, cfg.eval_seed)
         return finish(it_done, row_done, ev, rng, practised)
 
     flown: np.ndarray | None = None  # the failed flights the collection starts near (spread_flown)
@@ -324,19 +350,21 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
     reference_on, reference_row = False, None  # spread_reference_after_solve: switched on, and the row that says so
     it = start - 1
     while (it := it + 1) < cfg.planned_iterations(hist.solved_frames):  # frames_after_solve: may stop sooner
-        if practice is not None and hist.practice_until is None and hist.frames >= cfg.practice_frames:
-            hist.practice_until = it  # practised long enough: the map itself from this batch on
-        if on_practice and not practising(it):  # on to the map itself: rebuild what flies the practice map
-            if finish_pending():  # an evaluation still flying there is a practice one (as in turn)
+        plan_practice(it)
+        if on_practice != practising(it):  # from the map to the practice map or back: rebuild what flies it
+            if finish_pending():  # an evaluation still flying on the other map keeps its label (as in turn)
                 break
-            on_practice = False
+            on_practice = not on_practice
+            flies = practice if on_practice else world
             collection.shutdown()
-            collection = LocalCollection(world, cfg, env_cfg, learner.actor, it, drone_cfg)
+            collection = LocalCollection(flies, cfg, env_cfg, learner.actor, it, drone_cfg)
             collection.set_obs_stats(learner.stats)
             flown = None  # the new collection has no starts near failed flights yet
+            if reference_on:
+                collection.set_reference(True)
             if worker is not None:
                 worker.shutdown()
-                worker = EvalProcess(judged, cfg, env_cfg, drone_cfg)
+                worker = EvalProcess(flies if on_practice else judged, cfg, env_cfg, drone_cfg)
         if flown_on and (now := flown_for(hist, it)) is not flown:
             flown = now
             flown_cells = collection.set_flown(flown)
@@ -378,7 +406,7 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
             practised = on_practice and not run_end  # the run's last evaluation flies the map itself
             if on_practice and run_end:
                 row["practice"] = 0.0  # (the column tells which map a row's evaluation flew)
-            ev, row["eval_s"] = timed_evaluate(practice_eval if practised else eval_core,
+            ev, row["eval_s"] = timed_evaluate(eval_env(practised),
                                                  PolicyPilot(learner.actor, loc, scale, env_cfg, cfg), cfg.eval_seed)
         if finish(it, row, ev, practised=practised):
             break
@@ -394,7 +422,8 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
     return {"run_dir": str(run.path), "iterations": last, "frames": hist.frames, "time_s": hist.wall,
             "fps": hist.frames / ppo_wall if ppo_wall > 0 else float("nan"),  # PPO frames over PPO time
             "best_success": hist.best_success, "solved_s": hist.solved_s, "solved_frames": hist.solved_frames,
-            **({"practice_frames": min(hist.practice_until or last, last) * cfg.frames_per_batch}
+            **({"practice_frames": 0 if hist.practice_from is None else
+                (min(hist.practice_until or last, last) - hist.practice_from) * cfg.frames_per_batch}
                if practice is not None else {}),
             "last_eval": last_eval.to_dict() if last_eval else None, "backend": opts.backend,
             **({"dagger": dagger_summary} if dagger_summary else {})}
@@ -545,7 +574,8 @@ def checkpoint_state(config: dict[str, Any], shown: World, learner: Learner, his
             **({"anchor": learner.anchor.state_dict()} if learner.anchor is not None else {}),
             "history": {"returns": torch.tensor(hist.returns, dtype=torch.float64),
                         "best_success": hist.best_success, "best_time": hist.best_time, "solved_s": hist.solved_s,
-                        "solved_frames": hist.solved_frames, "practice_until": hist.practice_until,
+                        "solved_frames": hist.solved_frames, "practice_from": hist.practice_from,
+                        "practice_until": hist.practice_until,
                         "flown": [(k, torch.as_tensor(xy, dtype=torch.float64)) for k, xy in hist.flown]}}
 
 
@@ -561,7 +591,8 @@ def restore(path: Path, ckpt: dict[str, Any], learner: Learner) -> History:
         return History(iteration=int(ckpt["iteration"]), frames=int(ckpt["frames"]), wall=float(ckpt["wall_time"]),
                        returns=hist["returns"].tolist(), best_success=float(hist["best_success"]),
                        best_time=float(hist.get("best_time", math.inf)), solved_s=hist.get("solved_s"),
-                       solved_frames=hist.get("solved_frames"), practice_until=hist.get("practice_until"),
+                       solved_frames=hist.get("solved_frames"), practice_from=hist.get("practice_from"),
+                       practice_until=hist.get("practice_until"),
                        flown=[(int(k), xy.numpy()) for k, xy in hist.get("flown", [])])
 
 
