@@ -127,12 +127,16 @@ def test_the_practice_ends_after_practice_frames(tmp_path: Path, world: World) -
     practice_frames have been collected: here after 2 batches; with practice_after, it starts that late."""
     save_world(world, tmp_path / "w.json")
     common = ["--world-file", str(tmp_path / "w.json"), "--no-progress", "--background-eval", "off"]
+    preset = tmp_path / "unset.toml"
     for name, after, practised in (("now", 0, ["1.0", "1.0", "0.0", "0.0", "0.0", "0.0"]),
                                    ("later", 320, ["0.0", "0.0", "1.0", "1.0", "0.0", "0.0"])):
         preset = _preset(tmp_path, practice_shrink=0.15, practice_frames=320, practice_after=after, solve_success=1.0)
         summary = main(["--preset-file", str(preset), *common, "--run-dir", str(tmp_path / name)])
         assert [r["practice"] for r in _rows(tmp_path / name)] == practised
         assert summary["practice_frames"] == 320 and summary["solved_frames"] is None
+    # Into the practice and out of it with the evaluations beside the collection: the same rows.
+    main(["--preset-file", str(preset), *common[:-1], "on", "--run-dir", str(tmp_path / "beside")])
+    assert _rows(tmp_path / "beside") == _rows(tmp_path / "later")
 
 
 def test_a_map_solved_before_practice_after_is_never_practised(tmp_path: Path, world: World) -> None:
