@@ -158,3 +158,30 @@ def test_practice_over_sampled_worlds_is_refused_before_its_directory_appears(tm
     with pytest.raises(ConfigError, match="practice_shrink"):
         main(["--preset-file", str(preset), "--run-dir", str(tmp_path / "r"), "--no-progress"])
     assert not (tmp_path / "r").exists()
+
+
+def test_widest_slack_is_the_room_a_side_in_the_one_gap() -> None:
+    """A fence of overlapping posts across the arena with one 1.0 m gap: 0.145 m a side for the 0.71 m footprint."""
+    from drone_nav.world import widest_slack
+
+    ys = np.r_[np.arange(0.75, 4.3, 0.4), -np.arange(0.75, 4.3, 0.4)]
+    fence = World(name="fence", bounds=np.array([-2.0, -4.0, 8.0, 4.0]), start=np.array([0.0, 0.0, 1.0]),
+                  goal=np.array([6.0, 0.0, 1.0]), goal_radius=0.5,
+                  cylinders=np.array([[3.0, y, 0.25, 3.0] for y in ys]))
+    assert widest_slack(fence, 0.3555) == pytest.approx(0.1445, abs=0.025)
+    assert widest_slack(fence, 0.3555 + 0.2) is None  # no way for a drone that wide
+    assert widest_slack(fence.with_cylinders(fence.cylinders[:1]), 0.3555) == 1.0  # open: capped at `most`
+
+
+def test_only_a_map_below_practice_below_slack_practises(tmp_path: Path, world: World) -> None:
+    save_world(world, tmp_path / "w.json")
+    common = ["--world-file", str(tmp_path / "w.json"), "--no-progress", "--background-eval", "off",
+              "--total-frames", "320"]
+    runs = {}
+    for name, below in (("roomy", 0.1), ("tight", 5.0)):  # the gate's widest way leaves ~0.6 m a side
+        preset = _preset(tmp_path, practice_shrink=0.15, practice_below_slack=below, solve_success=1.0)
+        runs[name] = main(["--preset-file", str(preset), *common, "--run-dir", str(tmp_path / name)])
+    assert [r["practice"] for r in _rows(tmp_path / "roomy")] == ["", ""]
+    assert [r["practice"] for r in _rows(tmp_path / "tight")] == ["1.0", "0.0"]  # (the last row flies the map)
+    assert runs["roomy"]["practice_frames"] == 0 and runs["tight"]["practice_frames"] == 320
+    assert 0.1 < runs["roomy"]["widest_slack_m"] == runs["tight"]["widest_slack_m"] < 5.0

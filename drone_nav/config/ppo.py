@@ -49,6 +49,10 @@ class PPOConfig:
     networks and optimiser. best.pt, ``solve_success`` (``frames_after_solve``) and ``--target-success`` count the
     map's evaluations only; frames count from the run's start, practice included. One static map, collected in
     this process; 0: off (train/README.md, "Practice on thinner posts")."""
+    practice_below_slack: float | None = None
+    """``practice_shrink``: practise only a map whose widest way from start to goal leaves the drone less than this
+    many metres a side (:func:`drone_nav.world.widest_slack`, the arena walls included), m; None: any map. A map
+    with more room trains exactly as without practice."""
     practice_after: int = 0
     """``practice_shrink``: frames on the map itself before the practice starts if the map is not solved by then
     (judged by the evaluations two iterations back), frames; 0: practise from the start."""
@@ -136,6 +140,8 @@ class PPOConfig:
         base.non_negative_int(self, "seed", "eval_every", "eval_seed", "env_threads", "frames_after_solve")
         base.in_range(self, "solve_success", 0.0, 1.0)
         base.non_negative(self, "practice_shrink")
+        if self.practice_below_slack is not None:
+            base.positive(self, "practice_below_slack")
         base.non_negative_int(self, "practice_frames", "practice_after")
         if self.practice_shrink > 0 and not self.eval_every:
             raise base.ConfigError(self, "practice_shrink", "needs evaluations to see the practice map solved "

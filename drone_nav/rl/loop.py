@@ -55,7 +55,7 @@ from drone_nav.rl.evaluate import EvalResult, timed_evaluate
 from drone_nav.rl.models import make_actor, make_critic, mean_net
 from drone_nav.rl.policy import PolicyPilot
 from drone_nav.rl.run import RunDir
-from drone_nav.world import default_world
+from drone_nav.world import default_world, widest_slack
 from drone_nav.world.layout import World
 
 
@@ -150,16 +150,18 @@ def flown_for(hist: History, it: int) -> np.ndarray | None:
     return hist.flown[0][1]
 
 
-def practice_world(cfg: PPOConfig, world: World | MixedWorlds, config: dict[str, Any],
-                   opts: LoopOptions) -> World | None:
-    """The map to practise on first (``PPOConfig.practice_shrink``: ``world`` with thinner cylinders), or None.
+def practice_world(cfg: PPOConfig, world: World | MixedWorlds, config: dict[str, Any], opts: LoopOptions,
+                   footprint: float) -> tuple[World | None, float | None]:
+    """The map to practise on (``PPOConfig.practice_shrink``: ``world`` with thinner cylinders), or None where there is
+    no practice or the map's widest way leaves the drone's ``footprint`` (m) at least ``practice_below_slack`` a side;
+    and that slack (m; None when not measured).
 
     Raises:
         ConfigError: practice over sampled worlds, on Ray workers, or after DAgger (refused before the run
             directory appears).
     """
     if cfg.practice_shrink <= 0:
-        return None
+        return None, None
     if not isinstance(world, World):
         raise ConfigError(cfg, "practice_shrink", "practising on thinner posts needs one static world (this run "
                           "samples its worlds from a source); set it to 0")
@@ -169,7 +171,10 @@ def practice_world(cfg: PPOConfig, world: World | MixedWorlds, config: dict[str,
     if "imitation" in config:
         raise ConfigError(cfg, "practice_shrink", "practising on thinner posts is for PPO from scratch, not after "
                           "DAgger; set it to 0")
-    return world.shrunk(cfg.practice_shrink)
+    slack = None if cfg.practice_below_slack is None else widest_slack(world, footprint)
+    if slack is not None and slack >= cfg.practice_below_slack:
+        return None, slack
+    return world.shrunk(cfg.practice_shrink), slack
 
 
 def make_learner(cfg: PPOConfig, obs_dim: int) -> Learner:
@@ -215,7 +220,8 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
     if env_cfg.spread_reference > 0 and not isinstance(world, World):
         raise ConfigError(env_cfg, "spread_reference", "starts from the fast flight need one static world (this run "
                           "samples its worlds from a source, and each would need its own plan); set it to 0")
-    practice = practice_world(cfg, world, config, opts)  # PPOConfig.practice_shrink: the thinner posts, or None
+    # PPOConfig.practice_shrink: the thinner posts (or None), and the widest way's slack a side (m) that chose them.
+    practice, slack = practice_world(cfg, world, config, opts, drone_cfg.airframe.footprint_radius)
     flown_on = env_cfg.spread_flown and opts.ray is None
     if env_cfg.spread_flown and not flown_on:
         warnings.warn("EnvConfig.spread_flown is not applied on Ray workers: their spread-out starts lie along the "
@@ -422,9 +428,9 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
     return {"run_dir": str(run.path), "iterations": last, "frames": hist.frames, "time_s": hist.wall,
             "fps": hist.frames / ppo_wall if ppo_wall > 0 else float("nan"),  # PPO frames over PPO time
             "best_success": hist.best_success, "solved_s": hist.solved_s, "solved_frames": hist.solved_frames,
-            **({"practice_frames": 0 if hist.practice_from is None else
-                (min(hist.practice_until or last, last) - hist.practice_from) * cfg.frames_per_batch}
-               if practice is not None else {}),
+            **({"practice_frames": 0 if practice is None or hist.practice_from is None else
+                (min(hist.practice_until or last, last) - hist.practice_from) * cfg.frames_per_batch,
+                "widest_slack_m": slack} if cfg.practice_shrink > 0 else {}),
             "last_eval": last_eval.to_dict() if last_eval else None, "backend": opts.backend,
             **({"dagger": dagger_summary} if dagger_summary else {})}
 

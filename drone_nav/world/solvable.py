@@ -376,6 +376,25 @@ def is_solvable(world: World, drone_radius: float = DEFAULT_DRONE_RADIUS,
     return bool(labels[sy, sx] == labels[gy, gx])
 
 
+def widest_slack(world: World, drone_radius: float = DEFAULT_DRONE_RADIUS, resolution: float = 0.02,
+                 most: float = 1.0) -> float | None:
+    """The slack a side of the widest way from start to goal, m: the largest extra radius the drone's disc could
+    have and still fly it (:func:`is_solvable`, the arena walls included), found to ``resolution`` by bisection
+    up to ``most`` m (returned when the way is at least that wide); None when there is no way at all."""
+    if not is_solvable(world, drone_radius, resolution):
+        return None
+    lo, hi = 0.0, float(most)
+    if is_solvable(world, drone_radius + hi, resolution):
+        return hi
+    while hi - lo > 0.5 * resolution:
+        mid = 0.5 * (lo + hi)
+        if is_solvable(world, drone_radius + mid, resolution):
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
 def cost_to_go(world: World, drone_radius: float = DEFAULT_DRONE_RADIUS,
                resolution: float = DEFAULT_RESOLUTION, soft_margin: float = 0.0,
                soft_weight: float = 0.0) -> tuple[np.ndarray, OccupancyGrid]:
