@@ -185,3 +185,17 @@ def test_only_a_map_below_practice_below_slack_practises(tmp_path: Path, world: 
     assert [r["practice"] for r in _rows(tmp_path / "tight")] == ["1.0", "0.0"]  # (the last row flies the map)
     assert runs["roomy"]["practice_frames"] == 0 and runs["tight"]["practice_frames"] == 320
     assert 0.1 < runs["roomy"]["widest_slack_m"] == runs["tight"]["widest_slack_m"] < 5.0
+
+
+def test_ray_workers_collect_on_the_map_itself_with_a_warning(world: World) -> None:
+    from drone_nav.rl.collection import RayOptions
+
+    cfg = PPOConfig(practice_shrink=0.15, practice_below_slack=5.0)
+    assert loop.practice_world(cfg, world, {}, loop.LoopOptions(), 0.3555)[0] is not None
+    with pytest.warns(UserWarning, match="practice_shrink is not applied on Ray workers"):
+        thin, slack = loop.practice_world(cfg, world, {}, loop.LoopOptions(ray=RayOptions()), 0.3555)
+    assert thin is None and 0.1 < slack < 5.0
+    roomy = PPOConfig(practice_shrink=0.15, practice_below_slack=0.1)  # the map has more room: no practice, no warning
+    assert loop.practice_world(roomy, world, {}, loop.LoopOptions(ray=RayOptions()), 0.3555)[0] is None
+    with pytest.raises(ConfigError, match="DAgger"):
+        loop.practice_world(cfg, world, {"imitation": {}}, loop.LoopOptions(), 0.3555)

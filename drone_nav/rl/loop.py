@@ -153,26 +153,27 @@ def flown_for(hist: History, it: int) -> np.ndarray | None:
 def practice_world(cfg: PPOConfig, world: World | MixedWorlds, config: dict[str, Any], opts: LoopOptions,
                    footprint: float) -> tuple[World | None, float | None]:
     """The map to practise on (``PPOConfig.practice_shrink``: ``world`` with thinner cylinders), or None where there is
-    no practice or the map's widest way leaves the drone's ``footprint`` (m) at least ``practice_below_slack`` a side;
-    and that slack (m; None when not measured).
+    no practice, where the map's widest way leaves the drone's ``footprint`` (m) at least ``practice_below_slack`` a
+    side, or on Ray workers (with a warning: they collect on the map itself); and that slack (m; None when not
+    measured).
 
     Raises:
-        ConfigError: practice over sampled worlds, on Ray workers, or after DAgger (refused before the run
-            directory appears).
+        ConfigError: practice over sampled worlds or after DAgger (refused before the run directory appears).
     """
     if cfg.practice_shrink <= 0:
         return None, None
     if not isinstance(world, World):
         raise ConfigError(cfg, "practice_shrink", "practising on thinner posts needs one static world (this run "
                           "samples its worlds from a source); set it to 0")
-    if opts.ray is not None:
-        raise ConfigError(cfg, "practice_shrink", "practising on thinner posts needs the collection in this process "
-                          "(not Ray workers); set it to 0 or use --backend local")
     if "imitation" in config:
         raise ConfigError(cfg, "practice_shrink", "practising on thinner posts is for PPO from scratch, not after "
                           "DAgger; set it to 0")
     slack = None if cfg.practice_below_slack is None else widest_slack(world, footprint)
     if slack is not None and slack >= cfg.practice_below_slack:
+        return None, slack
+    if opts.ray is not None:
+        warnings.warn("PPOConfig.practice_shrink is not applied on Ray workers: they collect on the map itself "
+                      "(collect in this process to practise it with thinner posts first)", stacklevel=2)
         return None, slack
     return world.shrunk(cfg.practice_shrink), slack
 
