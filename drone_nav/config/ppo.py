@@ -42,13 +42,15 @@ class PPOConfig:
     solve_success: float = 0.95
     """Deterministic evaluation success that counts as solved for ``frames_after_solve`` (fraction)."""
     practice_shrink: float = 0.0
-    """A map not solved after ``practice_after`` frames is practised with its cylinders this much thinner, m (each
-    keeps at least half its radius; :meth:`~drone_nav.world.layout.World.shrunk`): its gaps are twice that wider.
+    """A map not solved after ``practice_after`` frames (and, with ``practice_below_slack``, only a tight one) is
+    practised with its cylinders this much thinner, m (each keeps at least half its radius;
+    :meth:`~drone_nav.world.layout.World.shrunk`): its gaps are twice that wider.
     Collection and evaluations fly the practice map until one of its evaluations reaches ``solve_success`` (or for
     ``practice_frames``); from the batch two iterations later on they fly the map itself again, with the same
     networks and optimiser. best.pt, ``solve_success`` (``frames_after_solve``) and ``--target-success`` count the
     map's evaluations only; frames count from the run's start, practice included. One static map, collected in
-    this process; 0: off (train/README.md, "Practice on thinner posts")."""
+    this process (Ray workers collect on the map itself, with a warning); 0: off (train/README.md, "Then unstuck
+    where the map is tight"; the default preset sets 0.075 m below 0.3 m of slack)."""
     practice_below_slack: float | None = None
     """``practice_shrink``: practise only a map whose widest way from start to goal leaves the drone less than this
     many metres a side (:func:`drone_nav.world.widest_slack`, the arena walls included), m; None: any map. A map
