@@ -199,3 +199,21 @@ def test_ray_workers_collect_on_the_map_itself_with_a_warning(world: World) -> N
     assert loop.practice_world(roomy, world, {}, loop.LoopOptions(ray=RayOptions()), 0.3555)[0] is None
     with pytest.raises(ConfigError, match="DAgger"):
         loop.practice_world(cfg, world, {"imitation": {}}, loop.LoopOptions(), 0.3555)
+
+
+def test_the_occupancy_grid_of_many_posts_is_each_posts_disc() -> None:
+    """The grid marks a cell blocked exactly where its centre is within the inflated radius of a post or a wall, also
+    when the posts are rasterised in chunks (many posts on a fine grid, as widest_slack builds)."""
+    from drone_nav.world.solvable import occupancy_grid
+
+    rng = np.random.default_rng(1)
+    cyl = np.c_[rng.uniform(2, 26, (300, 2)), rng.uniform(0.1, 0.5, 300), np.full(300, 3.0)]
+    w = World(name="many", bounds=np.array([-2.0, -2.0, 30.0, 30.0]), start=np.array([0.0, 0.0, 1.0]),
+              goal=np.array([28.0, 28.0, 1.0]), goal_radius=0.5, cylinders=cyl)
+    grid = occupancy_grid(w, 1.3555, 0.02)
+    ys, xs = np.mgrid[0:grid.blocked.shape[0], 0:grid.blocked.shape[1]]
+    px, py = -2.0 + (xs + 0.5) * 0.02, -2.0 + (ys + 0.5) * 0.02
+    want = (px < -2.0 + 1.3555) | (px > 30.0 - 1.3555) | (py < -2.0 + 1.3555) | (py > 30.0 - 1.3555)
+    for x, y, r, _ in cyl:
+        want |= np.hypot(px - x, py - y) < r + 1.3555
+    assert (grid.blocked == want).mean() > 0.9999  # (cells exactly on a circle may round either way)

@@ -104,22 +104,26 @@ def occupancy_grid(world: World, drone_radius: float = DEFAULT_DRONE_RADIUS,
     # Arena walls.
     blocked[:, (xs - b[0] < drone_radius) | (b[2] - xs < drone_radius)] = True
     blocked[(ys - b[1] < drone_radius) | (b[3] - ys < drone_radius), :] = True
-    # Cylinders: each marks the cells of its own square window, all cylinders at once.
+    # Cylinders: each marks the cells of its own square window, many cylinders at once (in chunks, so that the
+    # (K, W, W) temporaries stay small for fine grids and many cylinders).
     cyl = world.cylinders
     if len(cyl):
-        reach = cyl[:, 2] + drone_radius  # (K,) inflated radius
-        h = math.ceil(float(reach.max()) / resolution) + 1
+        h = math.ceil(float((cyl[:, 2] + drone_radius).max()) / resolution) + 1
         off = np.arange(-h, h + 1)
-        cx = np.floor((cyl[:, 0] - b[0]) / resolution).astype(np.int64)
-        cy = np.floor((cyl[:, 1] - b[1]) / resolution).astype(np.int64)
-        ix = cx[:, None, None] + off[None, None, :]  # (K, 1, W)
-        iy = cy[:, None, None] + off[None, :, None]  # (K, W, 1)
-        px = b[0] + (ix + 0.5) * resolution
-        py = b[1] + (iy + 0.5) * resolution
-        inside = np.hypot(px - cyl[:, 0, None, None], py - cyl[:, 1, None, None]) < reach[:, None, None]
-        ix, iy = np.broadcast_to(ix, inside.shape), np.broadcast_to(iy, inside.shape)
-        keep = inside & (ix >= 0) & (ix < nx) & (iy >= 0) & (iy < ny)
-        blocked[iy[keep], ix[keep]] = True
+        step = max(1, 2_000_000 // off.size ** 2)
+        for k in range(0, len(cyl), step):
+            c = cyl[k:k + step]
+            reach = c[:, 2] + drone_radius  # (K,) inflated radius
+            cx = np.floor((c[:, 0] - b[0]) / resolution).astype(np.int64)
+            cy = np.floor((c[:, 1] - b[1]) / resolution).astype(np.int64)
+            ix = cx[:, None, None] + off[None, None, :]  # (K, 1, W)
+            iy = cy[:, None, None] + off[None, :, None]  # (K, W, 1)
+            px = b[0] + (ix + 0.5) * resolution
+            py = b[1] + (iy + 0.5) * resolution
+            inside = np.hypot(px - c[:, 0, None, None], py - c[:, 1, None, None]) < reach[:, None, None]
+            ix, iy = np.broadcast_to(ix, inside.shape), np.broadcast_to(iy, inside.shape)
+            keep = inside & (ix >= 0) & (ix < nx) & (iy >= 0) & (iy < ny)
+            blocked[iy[keep], ix[keep]] = True
     # Mesh footprints (few, so a plain distance over all cells is fine).
     if world.meshes:
         gx, gy = np.meshgrid(xs, ys)
@@ -376,11 +380,14 @@ def is_solvable(world: World, drone_radius: float = DEFAULT_DRONE_RADIUS,
     return bool(labels[sy, sx] == labels[gy, gx])
 
 
-def widest_slack(world: World, drone_radius: float = DEFAULT_DRONE_RADIUS, resolution: float = 0.02,
+def widest_slack(world: World, drone_radius: float = DEFAULT_DRONE_RADIUS, resolution: float | None = None,
                  most: float = 1.0) -> float | None:
     """The slack a side of the widest way from start to goal, m: the largest extra radius the drone's disc could
-    have and still fly it (:func:`is_solvable`, the arena walls included), found to ``resolution`` by bisection
-    up to ``most`` m (returned when the way is at least that wide); None when there is no way at all."""
+    have and still fly it (:func:`is_solvable`, the arena walls included), found to ``resolution`` m (default 0.02 m,
+    coarser for arenas over 16 m: 800 cells across) by bisection up to ``most`` m (returned when the way is at least
+    that wide); None when there is no way at all."""
+    if resolution is None:
+        resolution = max(0.02, float(np.max(world.size)) / 800.0)
     if not is_solvable(world, drone_radius, resolution):
         return None
     lo, hi = 0.0, float(most)
