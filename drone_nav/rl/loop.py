@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import math
 import os
 import time
@@ -248,22 +249,22 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
         # Not solved by practice_after frames (judged by the evaluations FLOWN_LAG iterations back, as the flights,
         # so that a run evaluating in turn and one evaluating beside the collection decide alike): practise from
         # this batch on, until the practice map is solved or for practice_frames at most.
+        known = (it - FLOWN_LAG + 1) * cfg.frames_per_batch  # the frames of the last evaluation known either way
         if (hist.practice_from is None and it * cfg.frames_per_batch >= cfg.practice_after
-                and (hist.solved_frames is None or hist.solved_frames > (it - 1) * cfg.frames_per_batch)):
+                and (hist.solved_frames is None or hist.solved_frames > known)):
             hist.practice_from = it
         if (hist.practice_from is not None and hist.practice_until is None
                 and (it - hist.practice_from) * cfg.frames_per_batch >= cfg.practice_frames):
             hist.practice_until = it  # practised long enough: the map itself from this batch on
 
-    evals: dict[str, NavCore] = {}  # the practice map's evaluation env, built when first needed
+    @functools.cache
+    def practice_eval() -> NavCore:
+        """The practice map's evaluation env, built when first needed."""
+        return NavCore(practice, cfg.eval_episodes, env_cfg=env_cfg.for_evaluation(), drone_cfg=drone_cfg,
+                       nthread=cfg.env_threads, seed=cfg.eval_seed)
 
     def eval_env(practised: bool) -> NavCore:
-        if not practised:
-            return eval_core
-        if "practice" not in evals:
-            evals["practice"] = NavCore(practice, cfg.eval_episodes, env_cfg=env_cfg.for_evaluation(),
-                                        drone_cfg=drone_cfg, nthread=cfg.env_threads, seed=cfg.eval_seed)
-        return evals["practice"]
+        return practice_eval() if practised else eval_core
 
     plan_practice(hist.iteration)
     on_practice = practising(hist.iteration)  # the map the collection and the evaluation worker fly now
@@ -371,7 +372,7 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
                 collection.set_reference(True)
             if worker is not None:
                 worker.shutdown()
-                worker = EvalProcess(flies if on_practice else judged, cfg, env_cfg, drone_cfg)
+                worker = EvalProcess(flies, cfg, env_cfg, drone_cfg)  # (practice needs a static world: judged is it)
         if flown_on and (now := flown_for(hist, it)) is not flown:
             flown = now
             flown_cells = collection.set_flown(flown)
