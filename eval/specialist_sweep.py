@@ -4,7 +4,8 @@ For each world: ``python -m drone_nav.train --world-file W --target-success 0.95
 evaluation with >= 95 % deterministic success, or at the budget), then ``python -m drone_nav.eval`` of its
 best.pt beside the PID baseline and the privileged expert (100 episodes each). The table gives frames and
 wall time to 95 %, success, time to goal, and time over the acceleration-aware bound (``accel_bound_s``,
-under the run's own controller envelope).
+under the run's own controller envelope); with a preset that practises tight maps on thinner posts
+(``practice_shrink``), the map's widest way's slack a side and the frames practised.
 
     python eval/specialist_sweep.py --suite eval/suites/paper --random 10 --out runs/sweep
     python eval/specialist_sweep.py --world eval/suites/paper/paper-lattice.json --preset paper
@@ -83,7 +84,7 @@ def sweep_world(world: Path, args: argparse.Namespace) -> dict[str, Any]:
            "solved_s": None if first is None else first[1], "success": o["success_rate"],
            "collision": o["collision_rate"], "time_s": o["mean_time_to_goal_s"],
            "accel_bound_s": doc["worlds"][0]["accel_bound_s"], "over_accel": o.get("time_over_accel_bound"),
-           "max_speed": o.get("max_speed_mps")}
+           "max_speed": o.get("max_speed_mps"), **practice_columns(train)}
     if args.min_time:
         row.update(min_time_s=doc["worlds"][0]["min_time_s"], over_min_time=o.get("time_over_min_time"),
                    path_over_min_time=o.get("path_over_min_time"))
@@ -95,6 +96,12 @@ def sweep_world(world: Path, args: argparse.Namespace) -> dict[str, Any]:
         bo = json.loads(b_json.read_text())["pilots"]["baseline"]["overall"]
         row[f"{kind}_success"], row[f"{kind}_time_s"] = bo["success_rate"], bo["mean_time_to_goal_s"]
     return row
+
+
+def practice_columns(train: dict[str, Any]) -> dict[str, Any]:
+    """From train's summary (``PPOConfig.practice_shrink``): the map's widest way's slack a side (m; None where not
+    measured) and the frames it practised on thinner posts (0 where it did not; None where practice is off)."""
+    return {"slack_m": train.get("widest_slack_m"), "practice_frames": train.get("practice_frames")}
 
 
 def first_solve(metrics: Path, target: float) -> tuple[int, float] | None:
@@ -130,10 +137,15 @@ def _fmt(x: Any, spec: str) -> str:
     return "-" if x is None else format(x, spec)
 
 
+def _slack(m: float | None) -> str:
+    """The widest way's slack a side (``drone_nav.world.widest_slack``, measured up to 1 m), or - where not measured."""
+    return "-" if m is None else ("≥ 1.00 m" if m >= 1.0 else f"{m:.2f} m")
+
+
 def print_table(rows: list[dict[str, Any]]) -> None:
     head = (f"{'world':<22}{'95 % at':>9}{'(wall s)':>9}{'frames':>10}{'train s':>9}{'success':>9}{'coll':>6}"
             f"{'time s':>8}{'bound s':>9}{'x bound':>9}{'ref s':>7}{'x ref':>7}{'path x':>7}{'vmax':>6}{'pid s':>7}"
-            f"{'expert s':>9}")
+            f"{'expert s':>9}{'slack':>10}{'practised':>10}")
     print(head)
     print("-" * len(head))
     for r in rows:
@@ -143,7 +155,8 @@ def print_table(rows: list[dict[str, Any]]) -> None:
               f"{_fmt(r['accel_bound_s'], '.2f'):>9}{_fmt(r['over_accel'], '.2f'):>9}"
               f"{_fmt(r.get('min_time_s'), '.2f'):>7}{_fmt(r.get('over_min_time'), '.2f'):>7}"
               f"{_fmt(r.get('path_over_min_time'), '.2f'):>7}{_fmt(r['max_speed'], '.1f'):>6}"
-              f"{_fmt(r.get('pid_time_s'), '.2f'):>7}{_fmt(r.get('expert_time_s'), '.2f'):>9}")
+              f"{_fmt(r.get('pid_time_s'), '.2f'):>7}{_fmt(r.get('expert_time_s'), '.2f'):>9}"
+              f"{_slack(r.get('slack_m')):>10}{_fmt(r.get('practice_frames') or None, 'd'):>10}")
     if any("speed_frames" in r for r in rows):
         print(f"\n{'world':<22}{'frames':>10}{'success':>9}{'time s':>8}{'x bound':>9}{'vmax':>6}"
               "   (after the extra frames)")
@@ -159,8 +172,8 @@ def print_table(rows: list[dict[str, Any]]) -> None:
 def print_markdown(rows: list[dict[str, Any]]) -> None:
     """The table as Markdown (docs/figures.md's form); times in s, speeds in m/s."""
     print("| world | ≥ 95 % after | wall | trained | success | time to goal | × accel bound | min-time reference "
-          "| × reference | path × reference's | max speed | PID | expert |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "| × reference | path × reference's | max speed | PID | expert | slack | practised |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         f = r.get("solved_frames")
         solved = "not within the budget" if f is None else f"{f / 1e6:.2f} M frames"
@@ -173,7 +186,8 @@ def print_markdown(rows: list[dict[str, Any]]) -> None:
               f"{_fmt(r['time_s'], '.2f')} s | "
               f"{_fmt(r['over_accel'], '.2f')} | {_fmt(r.get('min_time_s'), '.2f')} s | "
               f"{_fmt(r.get('over_min_time'), '.2f')} | {_fmt(r.get('path_over_min_time'), '.2f')} | "
-              f"{_fmt(r['max_speed'], '.1f')} m/s | {pid} | {expert} |")
+              f"{_fmt(r['max_speed'], '.1f')} m/s | {pid} | {expert} | {_slack(r.get('slack_m'))} | "
+              f"{'-' if not r.get('practice_frames') else format(r['practice_frames'] / 1e6, '.2f') + ' M frames'} |")
 
 
 def main() -> None:

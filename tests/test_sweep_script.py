@@ -64,3 +64,28 @@ def test_the_markdown_table_gives_each_world_its_trained_frames(capsys) -> None:
     assert col["× reference"] == "1.14" and col["path × reference's"] == "1.07"
     never = dict(zip(head, cells[1], strict=True))
     assert never["trained"] == "5.02 M" and never["≥ 95 % after"] == "not within the budget"
+
+
+def test_the_tables_give_the_slack_and_the_frames_practised(capsys) -> None:
+    # PPOConfig.practice_shrink: a tight map's row says how tight it is and how long it practised on thinner posts
+    sweep = _sweep()
+    # the keys of the run summary (drone_nav.rl.loop, tests/test_practice.py) become the row's columns
+    assert sweep.practice_columns({"frames": 3_512_000, "widest_slack_m": 0.2634, "practice_frames": 409_600}) == {
+        "slack_m": 0.2634, "practice_frames": 409_600}
+    assert sweep.practice_columns({"frames": 1}) == {"slack_m": None, "practice_frames": None}  # practice off
+    row = {"world": "tight", "solved": True, "solved_frames": 512_000, "solved_s": 130.0, "frames": 3_512_000,
+           "train_s": 900.0, "success": 1.0, "collision": 0.0, "time_s": 5.0, "accel_bound_s": 1.99,
+           "over_accel": 2.52, "max_speed": 7.2, "slack_m": 0.2634, "practice_frames": 409_600}
+    roomy = {**row, "world": "roomy", "slack_m": 1.0, "practice_frames": 0}
+    unmeasured = {**row, "world": "off", "slack_m": None, "practice_frames": None}
+    sweep.print_markdown([row, roomy, unmeasured])
+    lines = capsys.readouterr().out.splitlines()
+    head = [c.strip() for c in lines[0].strip("|").split("|")]
+    cols = [dict(zip(head, [c.strip() for c in ln.strip("|").split("|")], strict=True)) for ln in lines[2:]]
+    assert (cols[0]["slack"], cols[0]["practised"]) == ("0.26 m", "0.41 M frames")
+    assert (cols[1]["slack"], cols[1]["practised"]) == ("≥ 1.00 m", "-")
+    assert (cols[2]["slack"], cols[2]["practised"]) == ("-", "-")
+    sweep.print_table([row, roomy])
+    text = capsys.readouterr().out.splitlines()
+    assert text[2].endswith("    0.26 m    409600")
+    assert text[3].rstrip().endswith("≥ 1.00 m         -")
