@@ -173,14 +173,20 @@ def test_widest_slack_is_the_room_a_side_in_the_one_gap() -> None:
     assert widest_slack(fence.with_cylinders(fence.cylinders[:1]), 0.3555) == 1.0  # open: capped at `most`
 
 
-def test_only_a_map_below_practice_below_slack_practises(tmp_path: Path, world: World) -> None:
+def test_only_a_map_below_practice_below_slack_practises(tmp_path: Path, world: World, capsys) -> None:
     save_world(world, tmp_path / "w.json")
-    common = ["--world-file", str(tmp_path / "w.json"), "--no-progress", "--background-eval", "off",
-              "--total-frames", "320"]
-    runs = {}
+    common = ["--world-file", str(tmp_path / "w.json"), "--background-eval", "off", "--total-frames", "320"]
+    runs, said = {}, {}
     for name, below in (("roomy", 0.1), ("tight", 5.0)):  # the gate's widest way leaves ~0.6 m a side
         preset = _preset(tmp_path, practice_shrink=0.15, practice_below_slack=below, solve_success=1.0)
         runs[name] = main(["--preset-file", str(preset), *common, "--run-dir", str(tmp_path / name)])
+        said[name] = capsys.readouterr().err
+    # the user is told, once, that (and why) the tight map is practised first, and the bar marks the practice
+    slack = runs["tight"]["widest_slack_m"]
+    assert said["tight"].count(f"practice: the map's widest way leaves {slack:.2f} m a side, under "
+                               "practice_below_slack = 5.0 m; it is flown with its posts 0.15 m thinner from the "
+                               "start") == 1
+    assert "practice" not in said["roomy"]
     assert [r["practice"] for r in _rows(tmp_path / "roomy")] == ["", ""]
     assert [r["practice"] for r in _rows(tmp_path / "tight")] == ["1.0", "0.0"]  # (the last row flies the map)
     assert runs["roomy"]["practice_frames"] == 0 and runs["tight"]["practice_frames"] == 320
@@ -217,3 +223,21 @@ def test_the_occupancy_grid_of_many_posts_is_each_posts_disc() -> None:
     for x, y, r, _ in cyl:
         want |= np.hypot(px - x, py - y) < r + 1.3555
     assert (grid.blocked == want).mean() > 0.9999  # (cells exactly on a circle may round either way)
+
+
+def test_the_practice_notice_says_when_practice_starts() -> None:
+    late = loop.practice_notice(PPOConfig(practice_shrink=0.075, practice_after=1_000_000), None)
+    assert late.startswith("practice: the map's widest way was not measured; it is flown with its posts 0.075 m "
+                           "thinner from 1000000 frames on if it is not solved by then")
+    assert "or for 2000000 frames" in late
+
+
+def test_the_progress_bar_marks_the_practice_evaluations() -> None:
+    row = {"return_mean": 1.234, "success": 0.5, "collision": 0.25}
+    ev = loop.EvalResult(episodes=100, success=0.96, collision=0.0, out_of_bounds=0.0, timeout=0.04, mean_return=1.0,
+                         mean_time_to_goal=5.0)
+    assert loop.bar_postfix(row, ev, practised=True) == {"ret": "1.23", "succ": "0.50", "coll": "0.25",
+                                                         "eval": "0.96", "map": "practice"}
+    assert loop.bar_postfix(row, ev, practised=False) == {"ret": "1.23", "succ": "0.50", "coll": "0.25",
+                                                          "eval": "0.96"}
+    assert loop.bar_postfix(row, None, practised=False)["eval"] == "-"

@@ -23,6 +23,7 @@ import dataclasses
 import functools
 import math
 import os
+import sys
 import time
 import warnings
 from collections.abc import Callable
@@ -179,6 +180,24 @@ def practice_world(cfg: PPOConfig, world: World | MixedWorlds, config: dict[str,
     return world.shrunk(cfg.practice_shrink), slack
 
 
+def practice_notice(cfg: PPOConfig, slack: float | None) -> str:
+    """The line a run with a practice map shows when it starts (``slack``: the map's widest way's, m, or None)."""
+    room = ("the map's widest way was not measured" if slack is None
+            else f"the map's widest way leaves {slack:.2f} m a side")
+    gate = "" if cfg.practice_below_slack is None else f", under practice_below_slack = {cfg.practice_below_slack} m"
+    when = ("from the start" if cfg.practice_after == 0
+            else f"from {cfg.practice_after} frames on if it is not solved by then")
+    return (f"practice: {room}{gate}; it is flown with its posts {cfg.practice_shrink} m thinner {when}, until that "
+            f"practice map is solved or for {cfg.practice_frames} frames (the progress bar shows map=practice)")
+
+
+def bar_postfix(row: dict[str, Any], ev: EvalResult | None, practised: bool) -> dict[str, str]:
+    """What the progress bar shows after an iteration: return, training success and collisions, the evaluation's
+    success (or -), and map=practice while the evaluations fly the practice map."""
+    return {"ret": f"{row['return_mean']:.2f}", "succ": f"{row['success']:.2f}", "coll": f"{row['collision']:.2f}",
+            "eval": f"{ev.success:.2f}" if ev else "-", **({"map": "practice"} if practised else {})}
+
+
 def make_learner(cfg: PPOConfig, obs_dim: int) -> Learner:
     """Actor and critic initialised from torch's generator (seed it first), and the PPO machinery."""
     actor = make_actor(cfg, obs_dim, Bounded(low=-1.0, high=1.0, shape=(cfg.num_envs, 2), dtype=torch.float32))
@@ -305,6 +324,8 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
     start, last, last_eval = hist.iteration, hist.iteration, None
     bar = tqdm(total=cfg.planned_iterations(hist.solved_frames) * cfg.frames_per_batch, initial=hist.frames,
                unit="frame", unit_scale=True, dynamic_ncols=True, disable=not opts.progress)
+    if practice is not None and opts.progress and hist.practice_until is None:
+        bar.write(practice_notice(cfg, slack), file=sys.stderr)
 
     def finish(it: int, row: dict[str, Any], ev: EvalResult | None, rng: torch.Tensor | None = None,
                practised: bool = False) -> bool:
@@ -329,8 +350,7 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
                     bar.total = cfg.planned_iterations(hist.solved_frames) * cfg.frames_per_batch  # may be sooner
         run.log(row, hist.frames)
         bar.update(cfg.frames_per_batch)
-        bar.set_postfix(ret=f"{row['return_mean']:.2f}", succ=f"{row['success']:.2f}",
-                        coll=f"{row['collision']:.2f}", eval=f"{ev.success:.2f}" if ev else "-", refresh=False)
+        bar.set_postfix(bar_postfix(row, ev, practised), refresh=False)
         last = it + 1
         checkpoint(run, hist, ev, lambda: state(it + 1, rng), best=not practised)
         return (opts.stop_after is not None and last - start >= opts.stop_after) or (
