@@ -181,7 +181,7 @@ def test_only_a_map_below_practice_below_slack_practises(tmp_path: Path, world: 
         preset = _preset(tmp_path, practice_shrink=0.15, practice_below_slack=below, solve_success=1.0)
         runs[name] = main(["--preset-file", str(preset), *common, "--run-dir", str(tmp_path / name)])
         said[name] = capsys.readouterr().err
-    # the user is told, once, that (and why) the tight map is practised first, and the bar marks the practice
+    # the user is told, once, that (and why) the tight map is practised first; nothing on the roomy one
     slack = runs["tight"]["widest_slack_m"]
     assert said["tight"].count(f"practice: the map's widest way leaves {slack:.2f} m a side, under "
                                "practice_below_slack = 5.0 m; it is flown with its posts 0.15 m thinner from the "
