@@ -225,6 +225,37 @@ def test_the_occupancy_grid_of_many_posts_is_each_posts_disc() -> None:
     assert (grid.blocked == want).mean() > 0.9999  # (cells exactly on a circle may round either way)
 
 
+def test_the_clearance_field_is_the_distance_to_the_nearest_post_or_wall_within_its_reach() -> None:
+    """One field serves every inflation up to ``reach``: exact below it (overlapping posts, chunked), >= it beyond."""
+    from drone_nav.world.solvable import clearance_field
+
+    rng = np.random.default_rng(2)
+    cyl = np.c_[rng.uniform(0, 10, (120, 2)), rng.uniform(0.1, 0.5, 120), np.full(120, 3.0)]
+    w = World(name="posts", bounds=np.array([-2.0, -2.0, 12.0, 12.0]), start=np.array([0.0, 0.0, 1.0]),
+              goal=np.array([10.0, 10.0, 1.0]), goal_radius=0.5, cylinders=cyl)
+    field, origin = clearance_field(w, 0.05, 0.8)
+    ys, xs = np.mgrid[0:field.shape[0], 0:field.shape[1]]
+    exact = w.clearance(np.c_[origin[0] + (xs.ravel() + 0.5) * 0.05, origin[1] + (ys.ravel() + 0.5) * 0.05],
+                        walls=True).reshape(field.shape)
+    near = exact < 0.8
+    assert 0.2 < near.mean() < 0.95  # both kinds of cell are there
+    np.testing.assert_allclose(field[near], exact[near], atol=1e-12)
+    assert (field[~near] >= 0.8).all()
+
+
+def test_the_widest_slack_is_where_the_way_closes() -> None:
+    """The slack found on one field is the largest extra radius with which a fresh grid still finds a way."""
+    from drone_nav.config.world import WorldConfig
+    from drone_nav.world import is_solvable, widest_slack
+    from drone_nav.world.generate import generate
+
+    for seed in range(4):
+        w = generate(WorldConfig(style="random", count=70, radius=0.25), np.random.default_rng(seed))
+        slack = widest_slack(w, 0.3555, resolution=0.04)
+        assert slack is not None and 0.0 < slack < 1.0
+        assert is_solvable(w, 0.3555 + slack, 0.04) and not is_solvable(w, 0.3555 + slack + 0.04, 0.04)
+
+
 def test_the_practice_notice_says_when_practice_starts() -> None:
     late = loop.practice_notice(PPOConfig(practice_shrink=0.075, practice_after=1_000_000), None)
     assert late.startswith("practice: the map's widest way was not measured; it is flown with its posts 0.075 m "

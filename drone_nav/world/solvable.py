@@ -84,53 +84,63 @@ class OccupancyGrid:
         return np.stack([x, y], axis=-1)
 
 
-def occupancy_grid(world: World, drone_radius: float = DEFAULT_DRONE_RADIUS,
-                   resolution: float = DEFAULT_RESOLUTION) -> OccupancyGrid:
-    """Rasterise the world with every obstacle and wall inflated by ``drone_radius`` (m).
+def clearance_field(world: World, resolution: float = DEFAULT_RESOLUTION, reach: float = 1.0
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Distance from each cell centre to the nearest obstacle surface or arena wall, m: ``(field (ny, nx), origin
+    (2,) m)``, indexed [iy, ix], cells of ``resolution`` m over ``world.bounds``.
 
-    A cell is blocked when its centre lies closer than ``drone_radius`` to an obstacle surface or
-    a wall. Cell size ``resolution`` (m); the grid covers ``world.bounds``.
+    Exact wherever it is below ``reach`` m; a cell farther than ``reach`` from every cylinder counts only the walls
+    and meshes (so the field is then ``>= reach`` or exact). Rasterisation is vectorised: each cylinder only touches
+    the cells of its own square window, many cylinders at once (in chunks, so that the (K, W, W) temporaries stay
+    small for fine grids and many cylinders).
     """
     if not (resolution > 0 and math.isfinite(resolution)):
         raise ValueError(f"resolution must be a finite number > 0 m, got {resolution!r}")
-    if not (drone_radius >= 0 and math.isfinite(drone_radius)):
-        raise ValueError(f"drone_radius must be a finite number >= 0 m, got {drone_radius!r}")
+    if not (reach >= 0 and math.isfinite(reach)):
+        raise ValueError(f"reach must be a finite number >= 0 m, got {reach!r}")
     b = world.bounds
     nx = max(1, math.ceil((b[2] - b[0]) / resolution - 1e-9))
     ny = max(1, math.ceil((b[3] - b[1]) / resolution - 1e-9))
     xs = b[0] + (np.arange(nx) + 0.5) * resolution
     ys = b[1] + (np.arange(ny) + 0.5) * resolution
-    blocked = np.zeros((ny, nx), dtype=bool)
-    # Arena walls.
-    blocked[:, (xs - b[0] < drone_radius) | (b[2] - xs < drone_radius)] = True
-    blocked[(ys - b[1] < drone_radius) | (b[3] - ys < drone_radius), :] = True
-    # Cylinders: each marks the cells of its own square window, many cylinders at once (in chunks, so that the
-    # (K, W, W) temporaries stay small for fine grids and many cylinders).
+    field = np.minimum(np.minimum(xs - b[0], b[2] - xs)[None, :], np.minimum(ys - b[1], b[3] - ys)[:, None])
     cyl = world.cylinders
     if len(cyl):
-        h = math.ceil(float((cyl[:, 2] + drone_radius).max()) / resolution) + 1
+        flat = field.reshape(-1)  # a view: the scatter below writes the field
+        h = math.ceil(float(cyl[:, 2].max() + reach) / resolution) + 1
         off = np.arange(-h, h + 1)
         step = max(1, 2_000_000 // off.size ** 2)
         for k in range(0, len(cyl), step):
             c = cyl[k:k + step]
-            reach = c[:, 2] + drone_radius  # (K,) inflated radius
             cx = np.floor((c[:, 0] - b[0]) / resolution).astype(np.int64)
             cy = np.floor((c[:, 1] - b[1]) / resolution).astype(np.int64)
             ix = cx[:, None, None] + off[None, None, :]  # (K, 1, W)
             iy = cy[:, None, None] + off[None, :, None]  # (K, W, 1)
-            px = b[0] + (ix + 0.5) * resolution
-            py = b[1] + (iy + 0.5) * resolution
-            inside = np.hypot(px - c[:, 0, None, None], py - c[:, 1, None, None]) < reach[:, None, None]
-            ix, iy = np.broadcast_to(ix, inside.shape), np.broadcast_to(iy, inside.shape)
-            keep = inside & (ix >= 0) & (ix < nx) & (iy >= 0) & (iy < ny)
-            blocked[iy[keep], ix[keep]] = True
+            d = np.hypot(b[0] + (ix + 0.5) * resolution - c[:, 0, None, None],
+                         b[1] + (iy + 0.5) * resolution - c[:, 1, None, None]) - c[:, 2, None, None]
+            ix, iy = np.broadcast_to(ix, d.shape), np.broadcast_to(iy, d.shape)
+            keep = (d < reach) & (ix >= 0) & (ix < nx) & (iy >= 0) & (iy < ny)
+            np.minimum.at(flat, iy[keep] * nx + ix[keep], d[keep])  # windows overlap: the nearest post wins
     # Mesh footprints (few, so a plain distance over all cells is fine).
     if world.meshes:
         gx, gy = np.meshgrid(xs, ys)
         pts = np.stack([gx.ravel(), gy.ravel()], axis=1)
         for m in world.meshes:
-            blocked |= (_polygon_distance(pts, m.footprint_xy) < drone_radius).reshape(ny, nx)
-    return OccupancyGrid(blocked=blocked, origin=b[:2].copy(), resolution=float(resolution))
+            field = np.minimum(field, _polygon_distance(pts, m.footprint_xy).reshape(ny, nx))
+    return field, b[:2].copy()
+
+
+def occupancy_grid(world: World, drone_radius: float = DEFAULT_DRONE_RADIUS,
+                   resolution: float = DEFAULT_RESOLUTION) -> OccupancyGrid:
+    """Rasterise the world with every obstacle and wall inflated by ``drone_radius`` (m).
+
+    A cell is blocked when its centre lies closer than ``drone_radius`` to an obstacle surface or
+    a wall (:func:`clearance_field`). Cell size ``resolution`` (m); the grid covers ``world.bounds``.
+    """
+    if not (drone_radius >= 0 and math.isfinite(drone_radius)):
+        raise ValueError(f"drone_radius must be a finite number >= 0 m, got {drone_radius!r}")
+    field, origin = clearance_field(world, resolution, drone_radius)
+    return OccupancyGrid(blocked=field < drone_radius, origin=origin, resolution=float(resolution))
 
 
 def _edges(free: np.ndarray, res: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -368,8 +378,13 @@ def is_solvable(world: World, drone_radius: float = DEFAULT_DRONE_RADIUS,
     so a path exists exactly when start and goal share a 4-connected component of free cells: one
     connected-component labelling (scipy.ndimage, ~0.3 ms for 160 x 160 cells) instead of a search.
     """
-    grid = occupancy_grid(world, drone_radius, resolution)
-    free = ~grid.blocked
+    return _connected(world, ~occupancy_grid(world, drone_radius, resolution).blocked, resolution)
+
+
+def _connected(world: World, free: np.ndarray, resolution: float) -> bool:
+    """True when the start's and the goal's cells of the grid ``free`` (ny, nx) over ``world.bounds`` are free and
+    in one 4-connected component."""
+    grid = OccupancyGrid(blocked=~free, origin=world.bounds[:2].copy(), resolution=float(resolution))
     sy, sx = grid.cell_of(world.start[:2])
     gy, gx = grid.cell_of(world.goal[:2])
     if not (free[sy, sx] and free[gy, gx]):
@@ -388,14 +403,22 @@ def widest_slack(world: World, drone_radius: float = DEFAULT_DRONE_RADIUS, resol
     that wide); None when there is no way at all."""
     if resolution is None:
         resolution = max(0.02, float(np.max(world.size)) / 800.0)
-    if not is_solvable(world, drone_radius, resolution):
+    if not (drone_radius >= 0 and most >= 0 and math.isfinite(drone_radius + most)):
+        raise ValueError(f"widest_slack: need finite drone_radius, most >= 0 m; got {drone_radius!r}, {most!r}")
+    # One clearance field, exact up to the widest disc asked about; each bisection step only labels it.
+    field, _ = clearance_field(world, resolution, drone_radius + most)
+
+    def way(slack: float) -> bool:
+        return _connected(world, field >= drone_radius + slack, resolution)
+
+    if not way(0.0):
         return None
     lo, hi = 0.0, float(most)
-    if is_solvable(world, drone_radius + hi, resolution):
+    if way(hi):
         return hi
     while hi - lo > 0.5 * resolution:
         mid = 0.5 * (lo + hi)
-        if is_solvable(world, drone_radius + mid, resolution):
+        if way(mid):
             lo = mid
         else:
             hi = mid
