@@ -14,11 +14,15 @@ of a point mass in the horizontal plane with
 
 by direct transcription: ``n`` intervals of equal length ``T / n`` with piecewise-constant acceleration
 (positions and velocities are exact integrals of it), minimise ``T`` with SLSQP (scipy). Obstacle and
-wall constraints hold at every node and interval midpoint; the result is then checked on a dense
-resampling of the same polynomial flight. The solver starts from the shortest collision-free path
-(:func:`drone_nav.world.solvable.smoothed_shortest_path`), so it finds the best flight of that
-path's homotopy class (which side of each post it passes): a *local* optimum, so an achievable time for
-the point mass, not a proof that nothing faster exists. It is the yardstick for "flying at the
+wall constraints hold at every node and interval midpoint, each against the sample's nearest cylinders
+and every cylinder within ``reach`` of it; the result is then checked on a dense resampling of the same
+polynomial flight (and solved again, with the cylinders chosen on it added, when it fails). SLSQP sees
+the accelerations in units of ``a_max``, the time in units of its first guess and every constraint
+divided by its typical size: unscaled, its line search failed on long detours. The solver starts from
+the shortest collision-free path (:func:`drone_nav.world.solvable.smoothed_shortest_path`), flown at
+half the limits with its corners rounded, so it finds the best flight of that path's homotopy class
+(which side of each post it passes): a *local* optimum, so an achievable time for the point mass, not a
+proof that nothing faster exists. It is the yardstick for "flying at the
 limit": no drone under the same acceleration and speed limits can do much better along that way,
 because the real one must also rotate to tilt (the point mass changes its acceleration instantly).
 """
@@ -29,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from drone_nav.analysis import accel_time_bound
 from drone_nav.world.layout import World
 from drone_nav.world.solvable import polyline_length, smoothed_shortest_path
 
@@ -121,15 +126,30 @@ class _Transcription:
         q = self.p0 + dt * dt * (self.m_q @ a)
         return a, vel, pos, q, dt
 
-    def choose_obstacles(self, z: np.ndarray, neighbours: int) -> None:
-        """Constrain each sample point against its ``neighbours`` nearest cylinders in the flight ``z``."""
+    def choose_obstacles(self, z: np.ndarray, neighbours: int, reach: float) -> None:
+        """Constrain each sample point of the flight ``z`` against its ``neighbours`` nearest cylinders and every
+        cylinder less than ``reach`` m from its footprint, on top of those constrained before (a round's solve
+        can move the flight a metre or more from the flight the cylinders were chosen on)."""
         if not len(self.cyl):
             return
         q = self.states(z)[3]
         dist = np.linalg.norm(q[:, None, :] - self.cyl[None, :, :2], axis=-1) - self.cyl[None, :, 2]
         k = min(neighbours, len(self.cyl))
-        self.rows = np.repeat(np.arange(len(q)), k)
-        self.cols = np.argsort(dist, axis=1)[:, :k].ravel()
+        near = dist < self.footprint + reach
+        near[np.arange(len(q))[:, None], np.argsort(dist, axis=1)[:, :k]] = True
+        near[self.rows, self.cols] = True
+        self.rows, self.cols = np.nonzero(near)
+
+    def row_scale(self, tt: float) -> np.ndarray:
+        """Each constraint's typical size, for the flight time ``tt`` s: the solver sees every constraint divided by
+        it, so that all are O(1) (SLSQP is not scale-invariant; unscaled, its line search fails on long detours)."""
+        n = self.n
+        out = [np.full(n, self.a_max ** 2), np.full(n, self.v_max ** 2), [self.goal_radius ** 2], np.ones(8 * n)]
+        if len(self.rows):
+            out.append((self.cyl[self.cols, 2] + self.footprint) ** 2)
+        if self.j_max is not None:
+            out.append(np.full(n, (self.j_max * tt / n) ** 2))
+        return np.concatenate(out)
 
     def _rows_jac(self, w: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """d(w . q_row)/da for sample rows ``rows`` with per-axis weights ``w`` (R, 2) -> (R, 2n)."""
@@ -184,9 +204,11 @@ class _Transcription:
             blocks.append(jj)
         return np.concatenate(blocks, axis=0)
 
-    def initial_guess(self, path: np.ndarray) -> np.ndarray:
+    def initial_guess(self, path: np.ndarray, rounded: bool = False) -> np.ndarray:
         """z for ``path`` (P, 2) flown at half the limits: half ``a_max`` up to half ``v_max``, then cruise
-        (least-squares accelerations through the timed points, lightly regularised)."""
+        (least-squares accelerations through the timed points, lightly regularised). ``rounded``: regularised
+        towards small steps of the acceleration too (from hover), so that the polyline's corners are rounded and the
+        guess starts near the jerk limit rather than several times over it, but cuts further into the posts."""
         n = self.n
         arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
         cruise, acc = 0.5 * self.v_max, 0.5 * self.a_max
@@ -197,15 +219,16 @@ class _Transcription:
         s = np.minimum(np.where(t <= cruise / acc, 0.5 * acc * t * t, ramp + cruise * (t - cruise / acc)), length)
         target = np.stack([np.interp(s, arc, path[:, 0]), np.interp(s, arc, path[:, 1])], axis=1)
         dt = t0 / n
-        lhs = np.concatenate([self.m_p[1:] * dt * dt, 1e-2 * np.eye(n)])
-        a = [np.linalg.lstsq(lhs, np.concatenate([target[1:, j] - self.p0[j], np.zeros(n)]), rcond=None)[0]
+        steps = np.eye(n) - np.eye(n, k=-1)  # a_k - a_(k-1), a_(-1) = 0
+        lhs = np.concatenate([self.m_p[1:] * dt * dt, (0.3 if rounded else 0.0) * steps, 1e-2 * np.eye(n)])
+        a = [np.linalg.lstsq(lhs, np.concatenate([target[1:, j] - self.p0[j], np.zeros(2 * n)]), rcond=None)[0]
              for j in range(2)]
         return np.concatenate([a[0], a[1], [t0]])
 
 
 def min_time_trajectory(world: World, a_max: float, v_max: float, footprint: float, j_max: float | None = None,
-                        n: int = 80, neighbours: int = 4, tol: float = 0.01, max_rounds: int = 4,
-                        max_iter: int = 300) -> MinTimeResult | None:
+                        n: int = 80, neighbours: int = 4, reach: float = 2.0, tol: float = 0.01,
+                        max_rounds: int = 4, max_iter: int = 300) -> MinTimeResult | None:
     """The fastest point-mass flight from the world's start (at rest) to its goal disc; see the module.
 
     Args:
@@ -217,8 +240,10 @@ def min_time_trajectory(world: World, a_max: float, v_max: float, footprint: flo
             mass). A drone changes its horizontal acceleration by tilting, so its tilt rate bounds this
             (:func:`airframe_jerk`); the flight starts hovering, with zero acceleration.
         n: number of intervals of the transcription.
-        neighbours: obstacle constraints per sample point: the nearest this many cylinders, chosen
-            afresh each round from the previous round's flight.
+        neighbours: obstacle constraints per sample point: at least the nearest this many cylinders, chosen
+            each round from the previous round's flight (and kept for the rounds after).
+        reach: ... and every cylinder whose surface is within this many metres of the sample's footprint
+            (a solve moves the flight far from its start: constraining only the nearest let it through posts).
         tol: clearance (m) and relative limit tolerance the dense check allows.
         max_rounds: solves with re-chosen neighbours before giving up on a clean dense check.
         max_iter: SLSQP iterations per solve.
@@ -227,43 +252,74 @@ def min_time_trajectory(world: World, a_max: float, v_max: float, footprint: flo
         The flight (``converged`` False if no round passed the dense check), or None when no
         collision-free path exists from start to goal.
     """
-    from scipy.optimize import minimize
-
     if len(world.meshes) or len(world.movers):
         raise ValueError(f"min_time_trajectory: world {world.name!r} has mesh obstacles or moving cylinders; "
                          "the minimum-time reference handles static cylinders only")
-    if not (a_max > 0 and v_max > 0 and footprint >= 0 and n >= 4 and neighbours >= 1
+    if not (a_max > 0 and v_max > 0 and footprint >= 0 and n >= 4 and neighbours >= 1 and reach >= 0
             and (j_max is None or j_max > 0)):
         raise ValueError(f"min_time_trajectory: need a_max > 0, v_max > 0, footprint >= 0, j_max None or > 0, "
-                         f"n >= 4, neighbours >= 1; got {a_max}, {v_max}, {footprint}, {j_max}, {n}, {neighbours}")
+                         f"n >= 4, neighbours >= 1, reach >= 0; got {a_max}, {v_max}, {footprint}, {j_max}, {n}, "
+                         f"{neighbours}, {reach}")
     found = smoothed_shortest_path(world, footprint)
     if found is None:
         return None
-    nlp = _Transcription(world, a_max, v_max, footprint, j_max, n)
-    z = nlp.initial_guess(found[0])
-    grad = np.zeros(2 * n + 1)
-    grad[-1] = 1.0
-    bounds = [(None, None)] * (2 * n) + [(1e-2, None)]
+    # No flight reaches the goal disc sooner than straight at the limits: a round that ends sooner has diverged.
+    straight = float(np.linalg.norm(world.goal[:2] - world.start[:2])) - float(world.goal_radius)
+    floor = accel_time_bound(max(straight, 0.0), v_max, a_max)
     result = None
-    for _ in range(max_rounds):
-        nlp.choose_obstacles(z, neighbours)
-        res = minimize(lambda x: x[-1], z, jac=lambda x: grad, method="SLSQP", bounds=bounds,
-                       constraints=[{"type": "ineq", "fun": nlp.cons, "jac": nlp.jac}],
-                       options={"maxiter": max_iter, "ftol": 1e-6})
-        z = res.x
-        a, vel, pos, _, dt = nlp.states(z)
-        clear = float(world.clearance(_dense_points(pos, vel, a, dt, 16), walls=True).min()) - footprint
-        jerk = float(np.linalg.norm(np.diff(a, axis=0, prepend=np.zeros((1, 2))), axis=1).max()) / dt
-        ok = (bool(res.success) and clear >= -tol
-              and float(np.linalg.norm(a, axis=1).max()) <= a_max * (1 + tol)
-              and (j_max is None or jerk <= j_max * (1 + tol))
-              and float(np.linalg.norm(vel, axis=1).max()) <= v_max * (1 + tol)
-              and float(np.linalg.norm(pos[-1] - nlp.goal)) <= world.goal_radius * (1 + tol))
-        result = MinTimeResult(time_s=float(z[-1]), pos=pos, vel=vel, acc=a, min_clearance_m=clear,
-                               converged=ok, message=str(res.message))
-        if ok:
+    # SLSQP from a local start is not sure to converge: from the plain guess first, else from the rounded one (each
+    # converges on maps where the other diverges: measured on the hand-made suite's tight rows and gate field).
+    for rounded in (False, True):
+        nlp = _Transcription(world, a_max, v_max, footprint, j_max, n)  # its cylinders chosen afresh
+        result = _solve(world, nlp, nlp.initial_guess(found[0], rounded), neighbours, reach, tol, max_rounds, max_iter,
+                        floor)
+        if result.converged:
             break
     return result
+
+
+def _solve(world: World, nlp: _Transcription, z: np.ndarray, neighbours: int, reach: float, tol: float,
+           max_rounds: int, max_iter: int, floor: float) -> MinTimeResult:
+    """Up to ``max_rounds`` SLSQP solves of ``nlp`` from the guess ``z``, each from the last with the cylinders
+    re-chosen on it: the first flight that passes the dense check, else the last (given up early, as diverged, when
+    a flight is sooner than ``floor`` s)."""
+    from scipy.optimize import minimize
+
+    # The solver works on scaled variables x = z / zs (accelerations in units of a_max, the time in units of the
+    # guess's) and scaled constraints (each divided by its typical size, _Transcription.row_scale).
+    n = nlp.n
+    zs = np.concatenate([np.full(2 * n, nlp.a_max), [z[-1]]])
+    grad = np.zeros(2 * n + 1)
+    grad[-1] = zs[-1]
+    bounds = [(None, None)] * (2 * n) + [(1e-2 / zs[-1], None)]
+    for _ in range(max_rounds):
+        nlp.choose_obstacles(z, neighbours, reach)
+        rs = nlp.row_scale(float(z[-1]))
+        res = minimize(lambda x: x[-1] * zs[-1], z / zs, jac=lambda x: grad, method="SLSQP", bounds=bounds,
+                       constraints=[{"type": "ineq", "fun": lambda x, rs=rs: nlp.cons(x * zs) / rs,
+                                     "jac": lambda x, rs=rs: nlp.jac(x * zs) * zs[None, :] / rs[:, None]}],
+                       options={"maxiter": max_iter, "ftol": 1e-6})
+        z = res.x * zs
+        result = _checked(world, nlp, z, tol, str(res.message), bool(res.success))
+        if result.converged or result.time_s < 0.99 * floor:
+            break
+    return result
+
+
+def _checked(world: World, nlp: _Transcription, z: np.ndarray, tol: float, message: str, success: bool
+             ) -> MinTimeResult:
+    """The flight ``z`` of ``nlp`` as a result, ``converged`` where the solver succeeded and a dense resampling meets
+    every limit and clearance to ``tol``."""
+    a, vel, pos, _, dt = nlp.states(z)
+    clear = float(world.clearance(_dense_points(pos, vel, a, dt, 16), walls=True).min()) - nlp.footprint
+    jerk = float(np.linalg.norm(np.diff(a, axis=0, prepend=np.zeros((1, 2))), axis=1).max()) / dt
+    ok = (success and clear >= -tol
+          and float(np.linalg.norm(a, axis=1).max()) <= nlp.a_max * (1 + tol)
+          and (nlp.j_max is None or jerk <= nlp.j_max * (1 + tol))
+          and float(np.linalg.norm(vel, axis=1).max()) <= nlp.v_max * (1 + tol)
+          and float(np.linalg.norm(pos[-1] - nlp.goal)) <= nlp.goal_radius * (1 + tol))
+    return MinTimeResult(time_s=float(z[-1]), pos=pos, vel=vel, acc=a, min_clearance_m=clear, converged=ok,
+                         message=message)
 
 
 def airframe_jerk(a_max: float, max_tilt_rate: float, g: float = 9.81) -> float:

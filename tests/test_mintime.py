@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -94,3 +95,57 @@ def test_meshes_movers_and_bad_limits_are_refused_and_a_closed_world_has_none() 
     ring = [(5.0 + 2.5 * math.cos(a), 5.0 + 2.5 * math.sin(a), 0.4, 2.0) for a in np.linspace(0, 2 * math.pi, 30)]
     closed = default_world().with_cylinders(np.array(ring)).replace(goal=np.array([5.0, 5.0, 1.0]))
     assert min_time_trajectory(closed, A_MAX, V_MAX, FOOTPRINT) is None
+
+
+def _hand_made(name: str):
+    from drone_nav.world.files import load_world
+
+    return load_world(Path(__file__).resolve().parents[1] / "eval" / "suites" / "handmade" / f"{name}.json")
+
+
+def _assert_a_clean_reference(w, found) -> None:
+    """Converged, and an independent dense check of the flight keeps the footprint clear of every post and wall."""
+    assert found is not None and found.converged, found and found.message
+    dt = found.time_s / len(found.acc)
+    s = np.linspace(0.0, dt, 20, endpoint=False)[None, :, None]
+    pts = (found.pos[:-1, None] + found.vel[:-1, None] * s + 0.5 * found.acc[:, None] * s * s).reshape(-1, 2)
+    assert (w.clearance(pts, walls=True) - FOOTPRINT).min() >= -0.01
+
+
+@pytest.mark.parametrize("name", ["hm-l-corridor", "hm-chicane"])
+def test_a_long_detour_through_a_hand_made_map_has_a_reference(name: str) -> None:
+    """The way to the goal round a wall of posts is 1.28x (L corridor) and 1.42x (chicane) the straight line: the
+    solver (on scaled variables and constraints) must still converge to a clean flight, no faster than the accel
+    bound of the shortest way's length (unscaled, SLSQP's line search failed here, or stopped at its iteration limit
+    inside a post)."""
+    from drone_nav.world.solvable import path_length_lower_bound
+
+    w = _hand_made(name)
+    c = ControllerConfig()
+    found = min_time_trajectory(w, c.max_acc_xy, V_MAX, FOOTPRINT, j_max=airframe_jerk(c.max_acc_xy, c.max_rate_rp))
+    _assert_a_clean_reference(w, found)
+    way = path_length_lower_bound(w, FOOTPRINT)
+    assert way > 1.25 * float(np.linalg.norm(w.goal[:2] - w.start[:2]))  # it is a detour
+    assert found.time_s >= accel_time_bound(way - w.goal_radius, V_MAX, c.max_acc_xy) * 0.99
+    assert found.path_length_m >= (way - w.goal_radius) * 0.99
+
+
+def test_in_a_tight_lattice_every_post_near_the_flight_is_kept_clear() -> None:
+    """hm-rotated-grid (0.23 m a side): the optimum cuts the lattice's corners a metre or more from the first guess,
+    past posts that are not among any sample's four nearest there; they are constrained too (``reach``)."""
+    w = _hand_made("hm-rotated-grid")
+    c = ControllerConfig()
+    found = min_time_trajectory(w, c.max_acc_xy, V_MAX, FOOTPRINT, j_max=airframe_jerk(c.max_acc_xy, c.max_rate_rp))
+    _assert_a_clean_reference(w, found)
+    assert found.time_s > accel_time_bound(float(np.linalg.norm(w.goal[:2] - w.start[:2])) - w.goal_radius, V_MAX,
+                                           c.max_acc_xy) + 0.5  # the lattice costs time
+
+
+@pytest.mark.slow
+def test_through_staggered_rows_the_rounded_start_converges_where_the_plain_one_diverges() -> None:
+    """hm-staggered-rows: from the plain guess SLSQP runs off to a flight sooner than the straight line's bound (so
+    it is given up); the rounded guess converges. ~5 min."""
+    w = _hand_made("hm-staggered-rows")
+    c = ControllerConfig()
+    found = min_time_trajectory(w, c.max_acc_xy, V_MAX, FOOTPRINT, j_max=airframe_jerk(c.max_acc_xy, c.max_rate_rp))
+    _assert_a_clean_reference(w, found)
