@@ -256,10 +256,10 @@ def min_time_trajectory(world: World, a_max: float, v_max: float, footprint: flo
         raise ValueError(f"min_time_trajectory: world {world.name!r} has mesh obstacles or moving cylinders; "
                          "the minimum-time reference handles static cylinders only")
     if not (a_max > 0 and v_max > 0 and footprint >= 0 and n >= 4 and neighbours >= 1 and reach >= 0
-            and (j_max is None or j_max > 0)):
+            and max_rounds >= 1 and (j_max is None or j_max > 0)):
         raise ValueError(f"min_time_trajectory: need a_max > 0, v_max > 0, footprint >= 0, j_max None or > 0, "
-                         f"n >= 4, neighbours >= 1, reach >= 0; got {a_max}, {v_max}, {footprint}, {j_max}, {n}, "
-                         f"{neighbours}, {reach}")
+                         f"n >= 4, neighbours >= 1, reach >= 0, max_rounds >= 1; got {a_max}, {v_max}, {footprint}, "
+                         f"{j_max}, {n}, {neighbours}, {reach}, {max_rounds}")
     found = smoothed_shortest_path(world, footprint)
     if found is None:
         return None

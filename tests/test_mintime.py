@@ -92,6 +92,10 @@ def test_meshes_movers_and_bad_limits_are_refused_and_a_closed_world_has_none() 
         min_time_trajectory(w, 0.0, V_MAX, FOOTPRINT)
     with pytest.raises(ValueError, match="j_max"):
         min_time_trajectory(w, A_MAX, V_MAX, FOOTPRINT, j_max=-1.0)
+    with pytest.raises(ValueError, match="reach >= 0.*-1.0"):
+        min_time_trajectory(w, A_MAX, V_MAX, FOOTPRINT, reach=-1.0)
+    with pytest.raises(ValueError, match="max_rounds >= 1"):
+        min_time_trajectory(w, A_MAX, V_MAX, FOOTPRINT, max_rounds=0)
     ring = [(5.0 + 2.5 * math.cos(a), 5.0 + 2.5 * math.sin(a), 0.4, 2.0) for a in np.linspace(0, 2 * math.pi, 30)]
     closed = default_world().with_cylinders(np.array(ring)).replace(goal=np.array([5.0, 5.0, 1.0]))
     assert min_time_trajectory(closed, A_MAX, V_MAX, FOOTPRINT) is None
