@@ -92,7 +92,7 @@ def test_meshes_movers_and_bad_limits_are_refused_and_a_closed_world_has_none() 
         min_time_trajectory(w, 0.0, V_MAX, FOOTPRINT)
     with pytest.raises(ValueError, match="j_max"):
         min_time_trajectory(w, A_MAX, V_MAX, FOOTPRINT, j_max=-1.0)
-    with pytest.raises(ValueError, match="reach >= 0.*-1.0"):
+    with pytest.raises(ValueError, match=r"reach >= 0.*-1\.0"):
         min_time_trajectory(w, A_MAX, V_MAX, FOOTPRINT, reach=-1.0)
     with pytest.raises(ValueError, match="max_rounds >= 1"):
         min_time_trajectory(w, A_MAX, V_MAX, FOOTPRINT, max_rounds=0)
