@@ -378,13 +378,12 @@ def is_solvable(world: World, drone_radius: float = DEFAULT_DRONE_RADIUS,
     so a path exists exactly when start and goal share a 4-connected component of free cells: one
     connected-component labelling (scipy.ndimage, ~0.3 ms for 160 x 160 cells) instead of a search.
     """
-    return _connected(world, ~occupancy_grid(world, drone_radius, resolution).blocked, resolution)
+    return _connected(world, occupancy_grid(world, drone_radius, resolution))
 
 
-def _connected(world: World, free: np.ndarray, resolution: float) -> bool:
-    """True when the start's and the goal's cells of the grid ``free`` (ny, nx) over ``world.bounds`` are free and
-    in one 4-connected component."""
-    grid = OccupancyGrid(blocked=~free, origin=world.bounds[:2].copy(), resolution=float(resolution))
+def _connected(world: World, grid: OccupancyGrid) -> bool:
+    """True when the start's and the goal's cells of ``grid`` are free and in one 4-connected component."""
+    free = ~grid.blocked
     sy, sx = grid.cell_of(world.start[:2])
     gy, gx = grid.cell_of(world.goal[:2])
     if not (free[sy, sx] and free[gy, gx]):
@@ -406,10 +405,11 @@ def widest_slack(world: World, drone_radius: float = DEFAULT_DRONE_RADIUS, resol
     if not (drone_radius >= 0 and most >= 0 and math.isfinite(drone_radius + most)):
         raise ValueError(f"widest_slack: need finite drone_radius, most >= 0 m; got {drone_radius!r}, {most!r}")
     # One clearance field, exact up to the widest disc asked about; each bisection step only labels it.
-    field, _ = clearance_field(world, resolution, drone_radius + most)
+    field, origin = clearance_field(world, resolution, drone_radius + most)
 
     def way(slack: float) -> bool:
-        return _connected(world, field >= drone_radius + slack, resolution)
+        return _connected(world, OccupancyGrid(blocked=field < drone_radius + slack, origin=origin,
+                                               resolution=float(resolution)))
 
     if not way(0.0):
         return None
