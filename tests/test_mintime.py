@@ -153,3 +153,25 @@ def test_through_staggered_rows_the_rounded_start_converges_where_the_plain_one_
     c = ControllerConfig()
     found = min_time_trajectory(w, c.max_acc_xy, V_MAX, FOOTPRINT, j_max=airframe_jerk(c.max_acc_xy, c.max_rate_rp))
     _assert_a_clean_reference(w, found)
+
+
+def test_the_reference_benchmark_stores_rows_and_compares_them_side_by_side(tmp_path: Path) -> None:
+    """eval/bench_mintime.py on the default world and one generated map: the stored rows are the reference as solved
+    here, and run against itself every time ratio is 1."""
+    import json
+    import subprocess
+    import sys
+
+    script = Path(__file__).resolve().parents[1] / "eval" / "bench_mintime.py"
+    rows_file = tmp_path / "rows.json"
+    cmd = [sys.executable, str(script), "--suites", "--generated", "random:10:0.25:5", "--json", str(rows_file)]
+    subprocess.run(cmd, check=True, capture_output=True, text=True, timeout=300)
+    rows = json.loads(rows_file.read_text())
+    assert [r["world"] for r in rows] == ["default", "random-10-0.25-5"]
+    c = ControllerConfig()
+    found = min_time_trajectory(default_world(), c.max_acc_xy, V_MAX, FOOTPRINT,
+                                j_max=airframe_jerk(c.max_acc_xy, c.max_rate_rp))
+    assert rows[0]["converged"] and rows[0]["time_s"] == pytest.approx(found.time_s, rel=1e-9)
+    again = subprocess.run([*cmd[:-2], "--against", str(rows_file)], check=True, capture_output=True, text=True,
+                           timeout=300).stdout.splitlines()
+    assert [line.split()[-2] for line in again[1:3]] == ["1.000", "1.000"]
