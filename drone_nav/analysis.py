@@ -22,6 +22,7 @@ import numpy as np
 from drone_nav.airframe import build_airframe_model
 from drone_nav.config import DroneConfig
 from drone_nav.control.cascade import yaw_of
+from drone_nav.mintime import accel_time_bound  # noqa: F401 (re-exported: the bound lives with the reference)
 from drone_nav.sim import Simulation
 
 
@@ -38,21 +39,6 @@ class StepResponse(NamedTuple):
     """(n,) rad, heading about world z."""
     rotor_speeds: np.ndarray
     """(n, 4) rad/s, motor-model state, Eq. (10) rotor order."""
-
-
-def accel_time_bound(length: float, v_max: float, a_max: float) -> float:
-    """Least time (s) to cover ``length`` m from rest, with speed at most ``v_max`` m/s and acceleration at
-    most ``a_max`` m/s^2 (no need to stop at the end, turns free): accelerate at ``a_max`` until ``v_max``,
-    then cruise. A lower bound on any flight of that path length that starts hovering, when ``a_max``
-    bounds the horizontal acceleration (the velocity loop clips its setpoint at ``max_acc_xy``).
-    """
-    if not (length >= 0.0 and v_max > 0.0 and a_max > 0.0):
-        raise ValueError(f"accel_time_bound: need length >= 0, v_max > 0, a_max > 0; got {length}, {v_max}, "
-                         f"{a_max}")
-    ramp = v_max * v_max / (2.0 * a_max)  # distance to reach v_max, m
-    if length <= ramp:
-        return float(np.sqrt(2.0 * length / a_max))
-    return float(v_max / a_max + (length - ramp) / v_max)
 
 
 def along(resp: StepResponse, heading: float) -> np.ndarray:

@@ -1,9 +1,9 @@
 """Minimum-time reference: the fastest a point mass can cross a cylinder world (direct transcription).
 
-:func:`drone_nav.analysis.accel_time_bound` is a lower bound that ignores turns: it flies the shortest
-path's *length* in a straight line. Around posts a real flight must also turn, and turning at speed
-needs lateral acceleration from the same tilt budget. :func:`min_time_trajectory` finds the flight time
-of a point mass in the horizontal plane with
+:func:`accel_time_bound` (also ``drone_nav.analysis.accel_time_bound``) is a lower bound that ignores turns:
+it flies the shortest path's *length* in a straight line. Around posts a real flight must also turn, and
+turning at speed needs lateral acceleration from the same tilt budget. :func:`min_time_trajectory` finds the
+flight time of a point mass in the horizontal plane with
 
 * acceleration ``|a| <= a_max`` (the norm, i.e. the tilt budget shared by braking and turning),
 * speed ``|v| <= v_max``,
@@ -33,7 +33,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drone_nav.analysis import accel_time_bound
 from drone_nav.world.layout import World
 from drone_nav.world.solvable import polyline_length, smoothed_shortest_path
 
@@ -76,6 +75,21 @@ class MinTimeResult:
         s = (t - k * h)[:, None]
         return (self.pos[k] + self.vel[k] * s + 0.5 * self.acc[k] * s * s, self.vel[k] + self.acc[k] * s,
                 self.acc[k])
+
+
+def accel_time_bound(length: float, v_max: float, a_max: float) -> float:
+    """Least time (s) to cover ``length`` m from rest, with speed at most ``v_max`` m/s and acceleration at
+    most ``a_max`` m/s^2 (no need to stop at the end, turns free): accelerate at ``a_max`` until ``v_max``,
+    then cruise. A lower bound on any flight of that path length that starts hovering, when ``a_max``
+    bounds the horizontal acceleration (the velocity loop clips its setpoint at ``max_acc_xy``).
+    """
+    if not (length >= 0.0 and v_max > 0.0 and a_max > 0.0):
+        raise ValueError(f"accel_time_bound: need length >= 0, v_max > 0, a_max > 0; got {length}, {v_max}, "
+                         f"{a_max}")
+    ramp = v_max * v_max / (2.0 * a_max)  # distance to reach v_max, m
+    if length <= ramp:
+        return float(np.sqrt(2.0 * length / a_max))
+    return float(v_max / a_max + (length - ramp) / v_max)
 
 
 def _integrators(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

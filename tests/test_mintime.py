@@ -175,3 +175,17 @@ def test_the_reference_benchmark_stores_rows_and_compares_them_side_by_side(tmp_
     again = subprocess.run([*cmd[:-2], "--against", str(rows_file)], check=True, capture_output=True, text=True,
                            timeout=300).stdout.splitlines()
     assert [line.split()[-2] for line in again[1:3]] == ["1.000", "1.000"]
+
+
+def test_the_reference_and_its_bound_import_without_the_simulator() -> None:
+    """drone_nav.mintime (with accel_time_bound) needs numpy, scipy and the world layout, not mujoco: a planner or a
+    plotting script can use it without loading the simulator; drone_nav.analysis re-exports the same bound."""
+    import subprocess
+    import sys
+
+    from drone_nav import analysis, mintime
+
+    code = "import sys, drone_nav.mintime as m; print('mujoco' in sys.modules, m.accel_time_bound(1, 1, 1))"
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True, timeout=120)
+    assert out.stdout.split() == ["False", "1.5"]
+    assert analysis.accel_time_bound is mintime.accel_time_bound
