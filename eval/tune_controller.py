@@ -1,18 +1,20 @@
 """Tuning figures of the low-level controller, with PASS/FAIL against the targets, and a plot.
 
-    python eval/tune_controller.py [--plot docs/figures/controller_step.png]
+    python eval/tune_controller.py [--plot PNG] [--legacy | --set FIELD=VALUE ...]
 
 Flies (native controller, default DroneConfig, i.e. the agile envelope derived from the airframe,
 :mod:`drone_nav.config.envelope`): a 3 s hover at 1 m from a start at 0.7 m; a 0 -> 5 m/s step along x
 (5 s); a 0 -> 10 m/s step (6 s); and the envelope targets of issue 13: 0 -> 10 m/s and 10 -> 0 m/s along
 x and along a diagonal, each with 10-90 % rise <= 1.2 s, overshoot <= 5 %, altitude error <= 0.15 m.
-``--legacy`` flies the envelope before issue 13 instead. Measurements come from :mod:`drone_nav.analysis`,
-the same code the controller tests use.
+``--legacy`` flies the envelope before issue 13 instead; ``--set FIELD=VALUE ...`` a candidate with those
+:class:`~drone_nav.config.ControllerConfig` fields replaced (the config's checks apply), drawn only where
+``--plot`` says. Measurements come from :mod:`drone_nav.analysis`, the same code the controller tests use.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 from pathlib import Path
 
@@ -27,6 +29,9 @@ from drone_nav.airframe import build_airframe_model
 from drone_nav.analysis import StepResponse, along, fly_step_response, step_metrics, tracking_metrics
 from drone_nav.config import ControllerConfig, DroneConfig
 from drone_nav.sim import Simulation
+
+PLOT = Path("docs/figures/controller_step.png")
+"""The step-response figure of docs/controller.md."""
 
 
 def _row(name: str, value: float, unit: str, target: str, ok: bool) -> str:
@@ -66,11 +71,27 @@ def _plot(path: Path, runs: list[tuple[str, float, StepResponse]], w_hover: floa
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--plot", type=Path, default=Path("docs/figures/controller_step.png"))
+    parser.add_argument("--plot", type=Path, default=None,
+                        help=f"where to draw the step responses (default: {PLOT} for the default config, none for "
+                             "--legacy or --set)")
     parser.add_argument("--legacy", action="store_true", help="the legacy envelope (35 deg, 6.5 m/s^2)")
+    parser.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
+                        help="fly a candidate: ControllerConfig fields replaced, in the field's own units "
+                             "(e.g. max_rate_rp=3.14 rad/s, kp_att_rp=9)")
     args = parser.parse_args()
 
     cfg = DroneConfig(controller=ControllerConfig.from_dict(None)) if args.legacy else DroneConfig()
+    if args.set:
+        changes = {}
+        for item in args.set:
+            field, _, value = item.partition("=")
+            if field not in {f.name for f in dataclasses.fields(ControllerConfig)} or not value:
+                parser.error(f"--set {item!r}: need FIELD=VALUE with FIELD a ControllerConfig field")
+            try:
+                changes[field] = float(value)
+            except ValueError:
+                parser.error(f"--set {item!r}: {value!r} is not a number")
+        cfg = dataclasses.replace(cfg, controller=dataclasses.replace(cfg.controller, **changes))
     model = build_airframe_model(cfg)
     m_total = float(model.body_subtreemass[model.body(names.BODY).id])
     w_hover = cfg.airframe.hover_omega(cfg.sim.gravity, m_total)
@@ -130,8 +151,8 @@ def main() -> int:
             steps.append((name, v1, r))
     env = cfg.controller.envelope(cfg.airframe, cfg.sim.gravity)
 
-    print(f"Controller tuning figures ({'legacy' if args.legacy else 'default'} DroneConfig; hover speed "
-          f"{w_hover:.2f} rad/s, m = {m_total:.3f} kg)")
+    which = ("legacy" if args.legacy else "default") + (" with " + " ".join(args.set) if args.set else "")
+    print(f"Controller tuning figures ({which} DroneConfig; hover speed {w_hover:.2f} rad/s, m = {m_total:.3f} kg)")
     print(f"airframe envelope: thrust/weight {env.thrust_to_weight:.3f}, usable collective/weight "
           f"{env.collective_to_weight:.3f}, hold tilt {math.degrees(env.hold_tilt):.1f} deg -> a_max "
           f"{env.max_acc_xy:.2f} m/s^2; in use: max_acc_xy {cfg.controller.max_acc_xy:g} m/s^2, max_tilt "
@@ -142,9 +163,11 @@ def main() -> int:
     print("-" * 72)
     print("ALL PASS" if ok_all else "SOME TARGETS MISSED")
 
-    _plot(args.plot, [("0 -> 5 m/s step (x)", 5.0, r5), ("0 -> 10 m/s step (x)", 10.0, r10), *steps],
-          w_hover, cfg.airframe.omega_max)
-    print(f"plot: {args.plot}")
+    plot = args.plot if args.plot is not None or args.legacy or args.set else PLOT
+    if plot is not None:
+        _plot(plot, [("0 -> 5 m/s step (x)", 5.0, r5), ("0 -> 10 m/s step (x)", 10.0, r10), *steps], w_hover,
+              cfg.airframe.omega_max)
+        print(f"plot: {plot}")
     return 0 if ok_all else 1
 
 

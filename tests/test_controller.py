@@ -360,3 +360,23 @@ def test_hard_braking_and_turns_do_not_upset_the_drone() -> None:
         max_tilt = np.maximum(max_tilt, np.degrees(np.arccos(np.clip(1 - 2 * (q[:, 1] ** 2 + q[:, 2] ** 2), -1, 1))))
         assert not np.any(code == 2), f"drones {np.flatnonzero(code == 2)} crashed (max tilt {max_tilt.max():.0f} deg)"
     assert max_tilt.max() < 60.0, f"max tilt {max_tilt.max():.1f} deg"
+
+
+def test_the_tuning_script_flies_a_candidate_and_refuses_an_unknown_field(tmp_path) -> None:
+    """eval/tune_controller.py --set: a 180 deg/s rate limit (the default is 120) sinks the drone 0.28 m on the
+    diagonal brake (target 0.15 m, the reason for the default), so the candidate misses its targets; no plot unless
+    asked for; a field the controller has not is refused before anything flies."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "eval" / "tune_controller.py"
+    run = subprocess.run([sys.executable, str(script), "--set", f"max_rate_rp={math.radians(180.0)}"], cwd=tmp_path,
+                         capture_output=True, text=True, timeout=600)
+    assert run.returncode == 1, run.stdout + run.stderr
+    brake = next(line for line in run.stdout.splitlines() if line.startswith("10 -> 0 m/s (diag): altitude error"))
+    assert brake.split()[-1] == "FAIL" and float(brake.split()[-6]) > 20.0  # cm
+    assert "with max_rate_rp=" in run.stdout and not list(tmp_path.rglob("*.png"))
+    bad = subprocess.run([sys.executable, str(script), "--set", "max_rate=1"], capture_output=True, text=True,
+                         timeout=120)
+    assert bad.returncode == 2 and "'max_rate=1'" in bad.stderr and "ControllerConfig field" in bad.stderr
