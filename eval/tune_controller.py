@@ -27,7 +27,7 @@ import numpy as np
 from drone_nav import names
 from drone_nav.airframe import build_airframe_model
 from drone_nav.analysis import StepResponse, along, fly_step_response, step_metrics, tracking_metrics
-from drone_nav.config import ControllerConfig, DroneConfig
+from drone_nav.config import ConfigError, ControllerConfig, DroneConfig
 from drone_nav.sim import Simulation
 
 PLOT = Path("docs/figures/controller_step.png")
@@ -77,21 +77,29 @@ def main() -> int:
     parser.add_argument("--legacy", action="store_true", help="the legacy envelope (35 deg, 6.5 m/s^2)")
     parser.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
                         help="fly a candidate: ControllerConfig fields replaced, in the field's own units "
-                             "(e.g. max_rate_rp=3.14 rad/s, kp_att_rp=9)")
+                             "(e.g. max_rate_rp=3.14 rad/s, kp_att_rp=9, kp_rate=28,28,12 per axis)")
     args = parser.parse_args()
 
     cfg = DroneConfig(controller=ControllerConfig.from_dict(None)) if args.legacy else DroneConfig()
     if args.set:
-        changes = {}
+        changes: dict[str, float | tuple[float, ...]] = {}
         for item in args.set:
             field, _, value = item.partition("=")
             if field not in {f.name for f in dataclasses.fields(ControllerConfig)} or not value:
                 parser.error(f"--set {item!r}: need FIELD=VALUE with FIELD a ControllerConfig field")
             try:
-                changes[field] = float(value)
+                nums = tuple(float(x) for x in value.split(","))
             except ValueError:
-                parser.error(f"--set {item!r}: {value!r} is not a number")
-        cfg = dataclasses.replace(cfg, controller=dataclasses.replace(cfg.controller, **changes))
+                parser.error(f"--set {item!r}: {value!r} is not a number (or, for a per-axis field, numbers "
+                             "separated by commas)")
+            per_axis = isinstance(getattr(cfg.controller, field), tuple)
+            if not per_axis and len(nums) != 1:
+                parser.error(f"--set {item!r}: {field} takes one number")
+            changes[field] = nums if per_axis else nums[0]
+        try:
+            cfg = dataclasses.replace(cfg, controller=dataclasses.replace(cfg.controller, **changes))
+        except (ConfigError, TypeError, ValueError) as err:
+            parser.error(f"--set: {err}")
     model = build_airframe_model(cfg)
     m_total = float(model.body_subtreemass[model.body(names.BODY).id])
     w_hover = cfg.airframe.hover_omega(cfg.sim.gravity, m_total)

@@ -365,7 +365,8 @@ def test_hard_braking_and_turns_do_not_upset_the_drone() -> None:
 def test_the_tuning_script_flies_a_candidate_and_refuses_an_unknown_field(tmp_path) -> None:
     """eval/tune_controller.py --set: a 180 deg/s rate limit (the default is 120) sinks the drone 0.28 m on the
     diagonal brake (target 0.15 m, the reason for the default), so the candidate misses its targets; no plot unless
-    asked for; a field the controller has not is refused before anything flies."""
+    asked for; a field the controller has not, a value its config refuses and a wrong count are refused (one line,
+    exit 2) before anything flies."""
     import subprocess
     import sys
     from pathlib import Path
@@ -380,3 +381,7 @@ def test_the_tuning_script_flies_a_candidate_and_refuses_an_unknown_field(tmp_pa
     bad = subprocess.run([sys.executable, str(script), "--set", "max_rate=1"], capture_output=True, text=True,
                          timeout=120)
     assert bad.returncode == 2 and "'max_rate=1'" in bad.stderr and "ControllerConfig field" in bad.stderr
+    for item, says in (("max_tilt=-1", "ControllerConfig.max_tilt: must be in"),  # the config's own check
+                       ("kp_rate=28,28", "ControllerConfig.kp_rate: needs 3 values"), ("max_tilt=1,2", "one number")):
+        bad = subprocess.run([sys.executable, str(script), "--set", item], capture_output=True, text=True, timeout=120)
+        assert bad.returncode == 2 and says in bad.stderr and "Traceback" not in bad.stderr, bad.stderr
