@@ -34,16 +34,23 @@ GENERATED = ("random:34:0.25:920000", "random:50:0.25:920001", "random:70:0.25:9
 def worlds(suites: list[str], generated: list[str]) -> list[Any]:
     """The default world, every world file of ``suites`` (folder names under eval/suites, or paths) and the
     ``generated`` specs."""
+    from drone_nav.config import ConfigError
     from drone_nav.config.world import WorldConfig
     from drone_nav.world import default_world, generate, load_world
 
     out = [default_world()]
     for s in suites:
         folder = Path(s) if Path(s).is_dir() else SUITES / s
+        if not folder.is_dir():
+            raise SystemExit(f"bench_mintime: --suites {s!r}: no such folder (nor eval/suites/{s})")
         out += [load_world(f) for f in sorted(folder.glob("*.json"))]
     for spec in generated:
-        style, count, radius, seed = spec.split(":")
-        cfg = dataclasses.replace(WorldConfig(), style=style, count=int(count), radius=float(radius))
+        try:
+            style, count, radius, seed = spec.split(":")
+            cfg = dataclasses.replace(WorldConfig(), style=style, count=int(count), radius=float(radius))
+            int(seed)
+        except (ValueError, ConfigError) as err:
+            raise SystemExit(f"bench_mintime: --generated {spec!r}: need STYLE:COUNT:RADIUS:SEED ({err})") from None
         w = generate(cfg, np.random.default_rng(int(seed)))
         out.append(w.replace(name=f"{style}-{count}-{radius}-{seed}"))
     return out
@@ -75,7 +82,10 @@ def main() -> None:
     ap.add_argument("--json", type=Path, help="store the rows here")
     ap.add_argument("--against", type=Path, help="rows of another run: print this run's ratios to them")
     args = ap.parse_args()
-    old = {r["world"]: r for r in json.loads(args.against.read_text())} if args.against else {}
+    try:
+        old = {r["world"]: r for r in json.loads(args.against.read_text())} if args.against else {}
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        ap.error(f"--against {args.against}: not rows stored by --json ({err})")
     rows = []
     print(f"{'world':<28}{'ok':>4}{'T s':>8}{'path m':>8}{'clear m':>9}{'wall s':>8}"
           + (f"{'T/old':>8}{'wall/old':>10}" if old else ""), flush=True)

@@ -157,7 +157,7 @@ def test_through_staggered_rows_the_rounded_start_converges_where_the_plain_one_
 
 def test_the_reference_benchmark_stores_rows_and_compares_them_side_by_side(tmp_path: Path) -> None:
     """eval/bench_mintime.py on the default world and one generated map: the stored rows are the reference as solved
-    here, and run against itself every time ratio is 1."""
+    here, and run against itself every time ratio is 1; a malformed map spec or rows file is one line, no traceback."""
     import json
     import subprocess
     import sys
@@ -175,6 +175,11 @@ def test_the_reference_benchmark_stores_rows_and_compares_them_side_by_side(tmp_
     again = subprocess.run([*cmd[:-2], "--against", str(rows_file)], check=True, capture_output=True, text=True,
                            timeout=300).stdout.splitlines()
     assert [line.split()[-2] for line in again[1:3]] == ["1.000", "1.000"]
+    for bad, says in ((["--generated", "random:x:0.25:5"], "need STYLE:COUNT:RADIUS:SEED"),
+                      (["--against", str(tmp_path / "none.json")], "not rows stored by --json")):
+        run = subprocess.run([sys.executable, str(script), "--suites", *bad], capture_output=True, text=True,
+                             timeout=120)
+        assert run.returncode != 0 and says in run.stderr and "Traceback" not in run.stderr, run.stderr
 
 
 def test_the_reference_and_its_bound_import_without_the_simulator() -> None:
