@@ -299,15 +299,23 @@ def _overall(rows: list[dict[str, Any]]) -> dict[str, Any]:
                 "hold_collision_rate": wavg("hold_collision_rate")} if "mean_overshoot_m" in rows[0] else {})}
 
 
+def min_time_reference(world: Any, controller: Any, speed_limit: float, footprint: float) -> MinTimeResult | None:
+    """``--min-time``'s solve of ``world`` for a drone with ``controller``'s ``max_acc_xy`` and tilt rate (its jerk
+    limit, :func:`drone_nav.mintime.airframe_jerk`) under the task's ``speed_limit``, footprint ``footprint`` m:
+    :func:`drone_nav.mintime.min_time_trajectory`'s result, converged or not (None: no path). Static cylinders only.
+    ``eval/bench_mintime.py`` solves the same."""
+    from drone_nav.mintime import airframe_jerk, min_time_trajectory
+
+    return min_time_trajectory(world, controller.max_acc_xy, speed_limit, footprint,
+                               j_max=airframe_jerk(controller.max_acc_xy, controller.max_rate_rp))
+
+
 def _min_time(world: Any, controller: Any, env_cfg: Any, footprint: float) -> MinTimeResult | None:
     """The world's minimum-time reference for the drone flown (a :class:`drone_nav.mintime.MinTimeResult`), or
     None (movers, meshes, no path, or the solver did not converge: then a warning names the world)."""
-    from drone_nav.mintime import airframe_jerk, min_time_trajectory
-
     if len(world.movers) or len(world.meshes):
         return None
-    found = min_time_trajectory(world, controller.max_acc_xy, env_cfg.speed_limit, footprint,
-                                j_max=airframe_jerk(controller.max_acc_xy, controller.max_rate_rp))
+    found = min_time_reference(world, controller, env_cfg.speed_limit, footprint)
     if found is None or not found.converged:
         print(f"drone_nav.eval: warning: no minimum-time reference for world {world.name!r}"
               + ("" if found is None else f" (solver: {found.message})"), file=sys.stderr)

@@ -60,12 +60,11 @@ def solve(world: Any) -> dict[str, Any]:
     """``eval --min-time``'s reference of ``world`` for the default drone and task, with its wall time."""
     from drone_nav.config import AirframeConfig, DroneConfig
     from drone_nav.config.env import EnvConfig
-    from drone_nav.mintime import airframe_jerk, min_time_trajectory
+    from drone_nav.eval import min_time_reference
 
-    ctrl = DroneConfig().controller
     t0 = time.perf_counter()
-    found = min_time_trajectory(world, ctrl.max_acc_xy, EnvConfig().speed_limit, AirframeConfig().footprint_radius,
-                                j_max=airframe_jerk(ctrl.max_acc_xy, ctrl.max_rate_rp))
+    found = min_time_reference(world, DroneConfig().controller, EnvConfig().speed_limit,
+                               AirframeConfig().footprint_radius)
     wall = time.perf_counter() - t0
     if found is None:
         return {"world": world.name, "converged": False, "time_s": None, "path_m": None, "clear_m": None,
