@@ -58,6 +58,10 @@ class TrainArgs:
     """Observation: 'paper' 4-D (goal - pos, vel; m, m/s) or 'ranger' (plus range rays)."""
     total_frames: int | None = None
     """Training budget, frames (control steps over all drones); also extends a resumed run."""
+    frames_after_solve: int | None = None
+    """Stop this many frames past the first evaluation at >= the preset's solve_success (0: train the whole
+    budget); with --resume it extends (or ends) a run the preset stopped: e.g. --frames-after-solve 6000000
+    --total-frames 9000000 trains a solved map on to 6 M frames past its solve."""
     num_envs: int | None = None
     """Parallel drones; frames per batch and minibatch size scale with it (steps per drone kept)."""
     seed: int | None = None
@@ -106,12 +110,15 @@ def check_args(args: TrainArgs) -> None:
     """Refuse option values that cannot apply, before anything is built (see :class:`UsageError`).
 
     Raises:
-        UsageError: naming the flag: ``--stop-after`` < 1, ``--target-success`` outside (0, 1], an unknown
-            ``--world-style`` or one given with ``--world-file``, with ``--resume`` any option the checkpoint
-            fixes (:data:`RESUME_FIXED`), a ``--run-dir`` that is a file, unwritable, or already holds files.
+        UsageError: naming the flag: ``--stop-after`` < 1, ``--frames-after-solve`` < 0, ``--target-success``
+            outside (0, 1], an unknown ``--world-style`` or one given with ``--world-file``, with ``--resume`` any
+            option the checkpoint fixes (:data:`RESUME_FIXED`), a ``--run-dir`` that is a file, unwritable, or
+            already holds files.
     """
     if args.stop_after is not None and args.stop_after < 1:
         raise UsageError("--stop-after", f"must be >= 1 iteration, got {args.stop_after}")
+    if args.frames_after_solve is not None and args.frames_after_solve < 0:
+        raise UsageError("--frames-after-solve", f"must be >= 0 frames (0: off), got {args.frames_after_solve}")
     if args.target_success is not None and not 0.0 < args.target_success <= 1.0:
         raise UsageError("--target-success", f"is a success fraction in (0, 1] (e.g. 0.95), got {args.target_success}")
     if args.world_style is not None and args.world_file is not None:
@@ -163,6 +170,8 @@ def resolve_config(args: TrainArgs) -> dict[str, Any]:
                      minibatch_size=args.num_envs * old.steps_per_env // old.minibatches)
     if args.total_frames is not None:
         ppo_d["total_frames"] = args.total_frames
+    if args.frames_after_solve is not None:
+        ppo_d["frames_after_solve"] = args.frames_after_solve
     if args.seed is not None:
         ppo_d["seed"] = args.seed
     env_cfg = preset.env if args.obs_mode is None else dataclasses.replace(preset.env, obs_mode=args.obs_mode)
@@ -205,6 +214,8 @@ def train(args: TrainArgs) -> dict[str, Any]:
         config = ckpt["config"]
         if args.total_frames is not None:
             config["ppo"]["total_frames"] = args.total_frames
+        if args.frames_after_solve is not None:
+            config["ppo"]["frames_after_solve"] = args.frames_after_solve
     else:
         config = resolve_config(args)
         if args.init_from is not None:

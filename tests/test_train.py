@@ -233,6 +233,12 @@ def test_num_envs_override_keeps_steps_per_env() -> None:
     assert p.num_envs == 8 and p.steps_per_env == base.steps_per_env and p.minibatches == base.minibatches
 
 
+def test_frames_after_solve_override_replaces_the_presets() -> None:
+    assert resolve_config(TrainArgs())["ppo"]["frames_after_solve"] == 3_000_000  # train/fast.toml
+    assert resolve_config(TrainArgs(frames_after_solve=0))["ppo"]["frames_after_solve"] == 0
+    assert resolve_config(TrainArgs(frames_after_solve=6_000_000))["ppo"]["frames_after_solve"] == 6_000_000
+
+
 @pytest.mark.parametrize(("field", "value"), [("frames_per_batch", 100), ("minibatch_size", 7), ("advantage", "td"),
                                               ("gamma", 1.5), ("max_grad_norm", 0.0), ("hidden", ())])
 def test_ppo_config_rejects_bad_values(field: str, value: object) -> None:
@@ -306,6 +312,10 @@ def test_frames_after_solve_stops_the_run_that_long_past_the_solve(tmp_path: Pat
     a, b = (load_checkpoint(r / "checkpoints" / "latest.pt") for r in (tmp_path / "r0.0", split))
     for k, v in a["actor"].items():
         assert torch.equal(v, b["actor"][k]), k
+    # --frames-after-solve on a resume trains a run the rule stopped on (to the new budget), and 0 lifts the rule.
+    longer = main(["--resume", str(split), "--no-progress", "--frames-after-solve", "640", "--total-frames", "1120"])
+    assert longer["frames"] == 160 + 640 and longer["solved_frames"] == 160
+    assert main(["--resume", str(split), "--no-progress", "--frames-after-solve", "0"])["frames"] == 1120
 
 
 @pytest.mark.parametrize(("fields", "match"), [

@@ -57,6 +57,7 @@ def test_run_dir_that_is_a_file_is_refused_before_training(tiny: Path, tmp_path:
 
 @pytest.mark.parametrize(("argv", "flag"), [
     (["--stop-after", "0"], "--stop-after"),
+    (["--frames-after-solve", "-1"], "--frames-after-solve"),
     (["--target-success", "5"], "--target-success"),
     (["--target-success", "0"], "--target-success"),
     (["--world-style", "lattice", "--world-file", "x.txt"], "--world-style"),
