@@ -159,6 +159,14 @@ def check_solvable(world: World | MixedWorlds, source: dict[str, Any]) -> None:
                          "collide (--allow-unsolvable trains on it anyway)")
 
 
+def _budget_overrides(args: TrainArgs, ppo: dict[str, Any]) -> None:
+    """Set ``--total-frames`` and ``--frames-after-solve`` in the ``ppo`` table (a new run's or a resumed one's)."""
+    if args.total_frames is not None:
+        ppo["total_frames"] = args.total_frames
+    if args.frames_after_solve is not None:
+        ppo["frames_after_solve"] = args.frames_after_solve
+
+
 def resolve_config(args: TrainArgs) -> dict[str, Any]:
     """Preset + command-line overrides -> the resolved run config (plain JSON)."""
     preset_path = args.preset_file or PRESET_DIR / f"{args.preset}.toml"
@@ -168,10 +176,7 @@ def resolve_config(args: TrainArgs) -> dict[str, Any]:
         old = preset.ppo
         ppo_d.update(num_envs=args.num_envs, frames_per_batch=args.num_envs * old.steps_per_env,
                      minibatch_size=args.num_envs * old.steps_per_env // old.minibatches)
-    if args.total_frames is not None:
-        ppo_d["total_frames"] = args.total_frames
-    if args.frames_after_solve is not None:
-        ppo_d["frames_after_solve"] = args.frames_after_solve
+    _budget_overrides(args, ppo_d)
     if args.seed is not None:
         ppo_d["seed"] = args.seed
     env_cfg = preset.env if args.obs_mode is None else dataclasses.replace(preset.env, obs_mode=args.obs_mode)
@@ -212,10 +217,7 @@ def train(args: TrainArgs) -> dict[str, Any]:
         run_dir = args.resume
         ckpt = load_checkpoint(run_dir / "checkpoints" / "latest.pt")
         config = ckpt["config"]
-        if args.total_frames is not None:
-            config["ppo"]["total_frames"] = args.total_frames
-        if args.frames_after_solve is not None:
-            config["ppo"]["frames_after_solve"] = args.frames_after_solve
+        _budget_overrides(args, config["ppo"])
     else:
         config = resolve_config(args)
         if args.init_from is not None:
