@@ -25,7 +25,7 @@ from drone_nav.config.ppo import PPOConfig
 from drone_nav.config.preset import load_preset
 from drone_nav.config.world import WORLD_STYLES
 from drone_nav.envs.sources import MixedWorlds, world_source
-from drone_nav.rl import loop
+from drone_nav.rl import routecheck
 from drone_nav.rl.checkpoint import CheckpointError, load_checkpoint
 from drone_nav.rl.collection import RayOptions
 from drone_nav.rl.loop import LoopOptions, TrainingStoppedError
@@ -209,7 +209,8 @@ def resolve_config(args: TrainArgs) -> dict[str, Any]:
 
 # ---------------------------------------------------------------------------------------------- the run
 def train(args: TrainArgs) -> dict[str, Any]:
-    """Run (or resume) one training run: args -> resolved config -> :func:`drone_nav.rl.loop.train`; returns the
+    """Run (or resume) one training run: args -> resolved config -> :func:`drone_nav.rl.routecheck.train` (the loop,
+    :func:`drone_nav.rl.loop.train`, with ``PPOConfig.route_check`` where it applies); returns the
     run summary (frames, time, best and last evaluation)."""
     check_args(args)
     ckpt = None
@@ -236,7 +237,7 @@ def train(args: TrainArgs) -> dict[str, Any]:
     opts = LoopOptions(progress=args.progress, stop_after=args.stop_after, target_success=args.target_success,
                        init_from=args.init_from if ckpt is None else None, ray=ray,
                        background_eval=args.background_eval, backend=_backend_description(args))
-    return loop.train(config, world, RunDir(run_dir), ckpt, opts)
+    return routecheck.train(config, world, RunDir(run_dir), ckpt, opts)
 
 
 def _backend_description(args: TrainArgs) -> dict[str, Any]:

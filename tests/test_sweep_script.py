@@ -87,5 +87,30 @@ def test_the_tables_give_the_slack_and_the_frames_practised(capsys) -> None:
     assert (cols[2]["slack"], cols[2]["practised"]) == ("-", "-")
     sweep.print_table([row, roomy])
     text = capsys.readouterr().out.splitlines()
-    assert text[2].endswith("    0.26 m    409600")
-    assert text[3].rstrip().endswith("≥ 1.00 m         -")
+    assert text[2].endswith("    0.26 m    409600                     -")
+    assert text[3].rstrip().endswith("≥ 1.00 m         -                     -")
+
+
+def test_the_tables_give_the_route_check(capsys) -> None:
+    # PPOConfig.route_check: the first policy's path at its solve, the practised one's, which was kept, and the
+    # frames of the one dropped (drone_nav.rl.routecheck's record in the run summary)
+    sweep = _sweep()
+    kept = {"threshold": 1.15, "kept": "practised", "plain": {"path_ratio": 1.4062, "solved_frames": 819_200,
+            "frames": 819_200}, "practised": {"path_ratio": 1.0101, "solved_frames": 358_400, "frames": 358_400}}
+    cols = sweep.practice_columns({"frames": 3_400_000, "widest_slack_m": 0.6, "practice_frames": 320_000,
+                                   "route_check": kept})
+    assert cols["route_plain"] == 1.4062 and cols["route_practised"] == 1.0101 and cols["route_kept"] == "practised"
+    assert cols["route_dropped_frames"] == 819_200 and cols["route_trial"]
+    short = {**kept, "kept": "plain", "practised": None, "plain": {**kept["plain"], "path_ratio": 1.02}}
+    cols_short = sweep.practice_columns({"frames": 3_200_000, "route_check": short})
+    assert cols_short["route_dropped_frames"] == 0 and not cols_short["route_trial"]
+    base = {"world": "long", "solved": True, "solved_frames": 358_400, "solved_s": 90.0, "frames": 3_400_000,
+            "train_s": 900.0, "success": 1.0, "collision": 0.0, "time_s": 2.45, "accel_bound_s": 1.9,
+            "over_accel": 1.29, "max_speed": 9.7}
+    sweep.print_markdown([{**base, **cols}, {**base, "world": "short", **cols_short},
+                          {**base, "world": "off", **sweep.practice_columns({"frames": 1})}])
+    lines = capsys.readouterr().out.splitlines()
+    head = [c.strip() for c in lines[0].strip("|").split("|")]
+    route = [dict(zip(head, [c.strip() for c in ln.strip("|").split("|")], strict=True))["route check"]
+             for ln in lines[2:]]
+    assert route == ["1.41 > 1.01 practised", "1.02 plain", "-"]

@@ -60,6 +60,17 @@ class PPOConfig:
     (judged by the evaluations two iterations back), frames; 0: practise from the start."""
     practice_frames: int = 2_000_000
     """``practice_shrink``: the most frames to practise for before going back to the map itself, frames."""
+    route_check: float | None = None
+    """Once the map is solved, where the deterministic policy's path from the start is longer than this many times
+    the shortest way (the median of the evaluation's arrived episodes; :func:`drone_nav.rl.routecheck.path_ratio`),
+    a second policy trains from scratch on the map practised ``practice_shrink`` m thinner first (whatever
+    ``practice_below_slack``), up to its own solve, and the run goes on with it where its way is within this (else
+    with the first; :mod:`drone_nav.rl.routecheck`). A specialist keeps the way round the posts it first learns,
+    and practice changes that way on some maps (train/README.md, "Then the shorter way"). None: off (the default
+    preset sets 1.2). One static map that ``practice_below_slack`` does not practise anyway, PPO from scratch in
+    this process, no ``--target-success``; needs ``practice_shrink`` > 0 and ``practice_below_slack``."""
+    route_check_frames: int = 2_000_000
+    """``route_check``: the second policy's budget to its solve, frames (unsolved by then: the first trains on)."""
     epochs: int = 4
     """Passes over each batch per iteration (Table 2 "parameter update times per iteration")."""
     minibatch_size: int = 6_400
@@ -145,6 +156,16 @@ class PPOConfig:
         if self.practice_below_slack is not None:
             base.positive(self, "practice_below_slack")
         base.non_negative_int(self, "practice_frames", "practice_after")
+        base.positive_int(self, "route_check_frames")
+        if self.route_check is not None:
+            if not (isinstance(self.route_check, (int, float)) and not isinstance(self.route_check, bool)
+                    and self.route_check >= 1.0):
+                raise base.ConfigError(self, "route_check", f"is a path over the shortest way's, >= 1 (None: off), "
+                                       f"got {self.route_check!r}")
+            if self.practice_shrink <= 0 or self.practice_below_slack is None:
+                raise base.ConfigError(self, "route_check", "trains its second policy on the map practised with "
+                                       "thinner posts, and only on maps the preset does not practise anyway: it "
+                                       "needs practice_shrink > 0 and practice_below_slack")
         if self.practice_shrink > 0 and not self.eval_every:
             raise base.ConfigError(self, "practice_shrink", "needs evaluations to see the practice map solved "
                                    "(eval_every > 0)")
@@ -223,7 +244,7 @@ class PPOConfig:
         merged.update(d)
         merged["hidden"] = tuple(merged["hidden"])
         for f in ("max_grad_norm", "lr", "init_std", "clip_epsilon", "gamma", "gae_lambda", "entropy_coef",
-                  "critic_coef", "noise_correlation", "anchor_coef", "min_std"):
+                  "critic_coef", "noise_correlation", "anchor_coef", "min_std", "route_check"):
             if isinstance(merged[f], int) and not isinstance(merged[f], bool):
                 merged[f] = float(merged[f])
         return cls(**merged)

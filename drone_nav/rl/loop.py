@@ -75,6 +75,9 @@ class LoopOptions:
     """Stop after this many iterations of this invocation."""
     target_success: float | None = None
     """Stop once the deterministic evaluation success rate reaches this fraction."""
+    stop_at_solve: bool = False
+    """Stop at the first evaluation at ``PPOConfig.solve_success`` (the route check's phases,
+    :mod:`drone_nav.rl.routecheck`); a resume goes on from there exactly."""
     init_from: Path | None = None
     """A new run starts from this checkpoint's actor, critic and observation statistics."""
     ray: RayOptions | None = None
@@ -353,8 +356,9 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
         bar.set_postfix(bar_postfix(row, ev, practised), refresh=False)
         last = it + 1
         checkpoint(run, hist, ev, lambda: state(it + 1, rng), best=not practised)
-        return (opts.stop_after is not None and last - start >= opts.stop_after) or (
-            opts.target_success is not None and hist.solved_s is not None)
+        return ((opts.stop_after is not None and last - start >= opts.stop_after)
+                or (opts.target_success is not None and hist.solved_s is not None)
+                or (opts.stop_at_solve and hist.solved_frames is not None))
 
     def finish_pending() -> bool:
         """Finish the iteration whose evaluation is flying in the worker, if any (waits for it)."""

@@ -1,0 +1,236 @@
+"""The route check (``PPOConfig.route_check``): once a map is solved, go on with the policy whose way is shorter.
+
+A specialist settles on its way round the posts where it first learns to fly, and keeps it. On three of ten fresh
+random maps the default preset's policy goes round the clutter through open ground, a path 16-39 % longer than the
+minimum-time reference's, and other seeds take the same way; practising the map on thinner posts first (every map,
+not only the tight ones) makes it take the reference's way on two of the three, but costs the first solve on easy
+maps (train/README.md, "Practising every map, for the way it takes"). So a run with ``route_check`` does that only
+where the way turns out long:
+
+1. the run trains as without the check up to its first evaluation at ``solve_success`` and stops there;
+2. it flies the evaluation's episodes (deterministic): where the median path of those that arrive
+   (:func:`path_ratio`) is at most ``route_check`` times the shortest way, it trains on as without the check;
+3. else a second policy trains from scratch in ``RUN/practised`` with every map practised (the preset with
+   ``practice_below_slack`` lifted), up to its own first solve (at most ``route_check_frames``);
+4. where the practised policy's way is within ``route_check``, the run goes on with it, to where
+   ``frames_after_solve`` stops it: it is moved up into ``RUN`` (the first goes to ``RUN/plain``). Where its way is
+   long too (or it did not solve the map), the first trains on, as without the check (``RUN/practised`` stays, for
+   inspection): two long ways at the solve differ by little that lasts (random-940005: 1.25 and 1.24 at the solve,
+   3.43 s and 3.71 s trained on; train/README.md).
+
+The decision is written into the run's config (``config.json``, checkpoints: key ``route_check``) and the run's
+summary; a run interrupted anywhere resumes with ``--resume RUN`` (a trial in progress resumes from its own
+checkpoint). Frames and the solve of the summary are the kept policy's own; ``route_check`` lists both trials'.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from drone_nav import task
+from drone_nav.config import ControllerConfig, DroneConfig
+from drone_nav.config.ppo import PPOConfig
+from drone_nav.config.preset import env_config_from_dict
+from drone_nav.envs.core import NavCore
+from drone_nav.envs.sources import MixedWorlds
+from drone_nav.flights import Pilot, fly
+from drone_nav.rl import loop
+from drone_nav.rl.checkpoint import load_checkpoint, save_checkpoint
+from drone_nav.rl.loop import LoopOptions
+from drone_nav.rl.policy import PolicyPilot
+from drone_nav.rl.run import RunDir
+from drone_nav.world import widest_slack
+from drone_nav.world.layout import World
+from drone_nav.world.solvable import path_length_lower_bound, polyline_length
+
+TRIAL_DIR = "practised"
+"""Where the second policy (every map practised) trains, inside the run directory."""
+PLAIN_DIR = "plain"
+"""Where the first policy goes when the practised one is kept."""
+
+
+def path_ratio(world: World, pilot: Pilot, cfg: PPOConfig, env_cfg: Any, drone_cfg: DroneConfig) -> float:
+    """The median, over the evaluation's episodes (``cfg.eval_episodes``, ``cfg.eval_seed``; deterministic for a
+    policy) that arrive, of the horizontal path flown from the start to the goal disc over the shortest way there
+    (:func:`~drone_nav.world.solvable.path_length_lower_bound` for the drone's footprint, less the goal radius);
+    inf when none arrives."""
+    footprint = drone_cfg.airframe.footprint_radius
+    shortest = path_length_lower_bound(world, footprint)
+    if shortest is None:
+        return math.inf
+    core = NavCore(world, cfg.eval_episodes, env_cfg=env_cfg.for_evaluation(), drone_cfg=drone_cfg,
+                   nthread=cfg.env_threads, seed=cfg.eval_seed)
+    f = fly(core, pilot)
+    paths = [polyline_length(f.pos[i, :f.steps[i] + 1, :2]) for i in np.flatnonzero(f.outcome == task.ARRIVED)]
+    if not paths:
+        return math.inf
+    return float(np.median(paths)) / max(shortest - world.goal_radius, 1e-6)
+
+
+def applies(config: dict[str, Any], world: World | MixedWorlds, opts: LoopOptions) -> bool:
+    """Whether the route check runs for this run: ``route_check`` set, one static map that the preset does not
+    already practise (``practice_below_slack``), PPO from scratch (no DAgger, no ``--init-from``) collected in this
+    process, and no ``--target-success`` (which stops the run at the solve anyway)."""
+    cfg = PPOConfig.from_dict(config["ppo"])
+    if cfg.route_check is None or not isinstance(world, World) or opts.ray is not None:
+        return False
+    if "imitation" in config or config.get("init_from") or opts.target_success is not None:
+        return False
+    if cfg.practice_below_slack is None:  # every map is practised already: the trial would be the run itself
+        return False
+    drone = _drone(config)
+    return widest_slack(world, drone.airframe.footprint_radius) >= cfg.practice_below_slack
+
+
+@dataclasses.dataclass
+class _Solve:
+    """How a phase that trains to the first solve ended."""
+
+    ckpt: dict[str, Any] | None = None
+    """The checkpoint at the solve (None: the budget ended first, or this invocation did)."""
+    ended: dict[str, Any] | None = None
+    """The loop's summary when the phase ended unsolved: its budget ran out, or ``--stop-after`` ended this
+    invocation (``stopped``)."""
+    stopped: bool = False
+    """``--stop-after`` ended this invocation before the solve: the run resumes later (``--resume``)."""
+
+
+def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt: dict[str, Any] | None,
+          opts: LoopOptions) -> dict[str, Any]:
+    """:func:`drone_nav.rl.loop.train` with the route check (the module docstring) where it :func:`applies` and is
+    not yet decided (``config`` has no ``route_check`` record); returns the run summary, with the record."""
+    if "route_check" in config or not applies(config, world, opts):
+        summary = loop.train(config, world, run, ckpt, opts)
+        return {**summary, **({"route_check": config["route_check"]} if "route_check" in config else {})}
+    assert isinstance(world, World)
+    cfg = PPOConfig.from_dict(config["ppo"])
+    say = _notice(opts)
+    first = _to_solve(config, world, run, ckpt, opts)
+    if first.ckpt is None:  # unsolved in the whole budget (nothing to choose), or stopped by --stop-after
+        assert first.ended is not None
+        return first.ended
+    ratio_a = _ratio(world, first.ckpt, config)
+    record: dict[str, Any] = {"threshold": cfg.route_check, "plain": _trial_record(first.ckpt, ratio_a),
+                              "practised": None, "kept": "plain"}
+    if ratio_a <= cfg.route_check:
+        say(f"route check: the solved policy flies {ratio_a:.2f}x the shortest way (route_check = "
+            f"{cfg.route_check}): it trains on")
+        return _go_on(config, record, world, run, first.ckpt, opts)
+    trial_dir = run.path / TRIAL_DIR
+    say(f"route check: the solved policy flies {ratio_a:.2f}x the shortest way (over route_check = "
+        f"{cfg.route_check}): a second policy trains from scratch in {trial_dir}, the map practised with its posts "
+        f"{cfg.practice_shrink} m thinner first, up to its own solve (at most {cfg.route_check_frames} frames); "
+        "the run goes on with it if its way is within route_check")
+    trial_ckpt = _latest(trial_dir)
+    trial_config = trial_ckpt["config"] if trial_ckpt is not None else trial_config_of(config)
+    second = _to_solve(trial_config, world, RunDir(trial_dir), trial_ckpt, opts)
+    if second.stopped:
+        assert second.ended is not None
+        return second.ended
+    if second.ckpt is None:
+        record["practised"] = {"path_ratio": None, "solved_frames": None, "frames": _frames(_latest(trial_dir))}
+        say("route check: the practised policy did not solve the map: the first trains on")
+        return _go_on(config, record, world, run, first.ckpt, opts)
+    ratio_b = _ratio(world, second.ckpt, trial_config)
+    record["practised"] = _trial_record(second.ckpt, ratio_b)
+    if ratio_b > cfg.route_check:  # long too: the first, which had the head start, trains on
+        say(f"route check: the practised policy flies {ratio_b:.2f}x the shortest way, over route_check too: the "
+            "first trains on")
+        return _go_on(config, record, world, run, first.ckpt, opts)
+    record["kept"] = "practised"
+    say(f"route check: the practised policy flies {ratio_b:.2f}x the shortest way: the run goes on with it (the "
+        f"first is now in {run.path / PLAIN_DIR})")
+    # The practised run's own budget again (route_check_frames capped it) and the decision, written into its
+    # checkpoint before it moves up: a run cut short from here on resumes as the kept one.
+    kept = copy.deepcopy(trial_config)
+    kept["ppo"]["total_frames"] = config["ppo"]["total_frames"]
+    kept["route_check"] = record
+    second.ckpt["config"] = kept
+    save_checkpoint(trial_dir / "checkpoints" / "latest.pt", second.ckpt)
+    promote(run.path)
+    return _go_on(kept, record, world, run, _latest(run.path), opts)
+
+
+def trial_config_of(config: dict[str, Any]) -> dict[str, Any]:
+    """The second policy's config: ``config`` with every map practised (``practice_below_slack`` lifted), no
+    route check of its own, and a budget of ``route_check_frames``."""
+    cfg = PPOConfig.from_dict(config["ppo"])
+    out = copy.deepcopy(config)
+    budget = max(cfg.frames_per_batch, min(cfg.total_frames, cfg.route_check_frames))
+    out["ppo"] = PPOConfig.from_dict({**out["ppo"], "practice_below_slack": None, "route_check": None,
+                                      "total_frames": budget}).to_dict()
+    return out
+
+
+def promote(path: Path) -> None:
+    """Move the run directory's files into ``PLAIN_DIR`` and the trial's (``TRIAL_DIR``) up in their place; each
+    step a rename, and a promotion cut short is finished by the next call."""
+    plain, trial = path / PLAIN_DIR, path / TRIAL_DIR
+    plain.mkdir(exist_ok=True)
+    for entry in sorted(path.iterdir()):
+        if entry.name not in (PLAIN_DIR, TRIAL_DIR):
+            entry.rename(plain / entry.name)
+    for entry in sorted(trial.iterdir()):
+        entry.rename(path / entry.name)
+    trial.rmdir()
+
+
+# ---------------------------------------------------------------------------------------------- the steps
+def _notice(opts: LoopOptions) -> Callable[[str], None]:
+    """A one-line notice to stderr (when the progress bar is on)."""
+    def say(text: str) -> None:
+        if opts.progress:
+            print(text, file=sys.stderr, flush=True)
+    return say
+
+
+def _drone(config: dict[str, Any]) -> DroneConfig:
+    return DroneConfig(controller=ControllerConfig.from_dict(config.get("controller")))
+
+
+def _latest(path: Path) -> dict[str, Any] | None:
+    f = path / "checkpoints" / "latest.pt"
+    return load_checkpoint(f) if f.is_file() else None
+
+
+def _frames(ckpt: dict[str, Any] | None) -> int:
+    return 0 if ckpt is None else int(ckpt["frames"])
+
+
+def _trial_record(ckpt: dict[str, Any], ratio: float) -> dict[str, Any]:
+    return {"path_ratio": round(ratio, 4) if math.isfinite(ratio) else None,
+            "solved_frames": ckpt["history"]["solved_frames"], "frames": int(ckpt["frames"])}
+
+
+def _ratio(world: World, ckpt: dict[str, Any], config: dict[str, Any]) -> float:
+    pilot = PolicyPilot.from_state(ckpt)
+    return path_ratio(world, pilot, PPOConfig.from_dict(config["ppo"]), env_config_from_dict(config["env"]),
+                      _drone(config))
+
+
+def _to_solve(config: dict[str, Any], world: World, run: RunDir, ckpt: dict[str, Any] | None,
+              opts: LoopOptions) -> _Solve:
+    """Train ``config``'s run (resumed from ``ckpt``) up to its first solve, where it stops."""
+    if ckpt is not None and ckpt["history"].get("solved_frames") is not None:
+        return _Solve(ckpt=ckpt)
+    summary = loop.train(config, world, run, ckpt, dataclasses.replace(opts, stop_at_solve=True))
+    if summary["solved_frames"] is not None:
+        return _Solve(ckpt=_latest(run.path))
+    # Fewer iterations than the budget's: --stop-after ended this invocation first.
+    return _Solve(ended=summary, stopped=summary["iterations"] < PPOConfig.from_dict(config["ppo"]).iterations)
+
+
+def _go_on(config: dict[str, Any], record: dict[str, Any], world: World, run: RunDir, ckpt: dict[str, Any] | None,
+           opts: LoopOptions) -> dict[str, Any]:
+    """Train the kept policy on (``ckpt``: its checkpoint at the solve) with the decision in its config."""
+    assert ckpt is not None
+    decided = {**copy.deepcopy(config), "route_check": record}
+    return {**loop.train(decided, world, run, ckpt, opts), "route_check": record}
