@@ -212,6 +212,8 @@ def train(args: TrainArgs) -> dict[str, Any]:
     """Run (or resume) one training run: args -> resolved config -> :func:`drone_nav.rl.routecheck.train` (the loop,
     :func:`drone_nav.rl.loop.train`, with ``PPOConfig.route_check`` where it applies); returns the
     run summary (frames, time, best and last evaluation)."""
+    if args.resume is not None:  # a route check's move of its practised run, if it was cut short
+        routecheck.finish_promotion(args.resume)
     check_args(args)
     ckpt = None
     if args.resume is not None:

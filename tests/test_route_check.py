@@ -132,7 +132,8 @@ def test_a_long_way_goes_on_with_the_practised_policy_when_its_way_is_short(
     """The first policy's way over route_check, the practised one's within it: the practised run (practice rows
     first, solved on the map itself at 480 frames) moves up into the run directory and trains on to 320 frames
     past its own solve, with the preset's budget; the first is kept in plain/. Cut short after every iteration
-    and resumed, or killed just after the move, the run ends with the same networks and rows."""
+    and resumed, or killed in the middle of the move or just after it, the run ends with the same networks and
+    rows."""
     measured = _ratios(monkeypatch, plain=1.3, practised=1.05)
     save_world(world, tmp_path / "w.json")
     common = ["--preset-file", str(_preset(tmp_path, "route")), "--world-file", str(tmp_path / "w.json"),
@@ -180,6 +181,31 @@ def test_a_long_way_goes_on_with_the_practised_policy_when_its_way_is_short(
     assert main(["--resume", str(tmp_path / "killed"), "--no-progress", "--background-eval", "off"])["frames"] == 800
     assert _rows(tmp_path / "killed") == rows
 
+    # Killed in the middle of the move (after 5 of its renames): --resume finishes it first.
+    real_promote, real_rename = routecheck.promote, Path.rename
+    renames: list[int] = []
+
+    def cut_rename(self: Path, target: Path) -> Path:
+        if len(renames) == 5:
+            raise KeyboardInterrupt
+        renames.append(1)
+        return real_rename(self, target)
+
+    def cut_promote(path: Path) -> None:
+        monkeypatch.setattr(Path, "rename", cut_rename)
+        try:
+            real_promote(path)
+        finally:
+            monkeypatch.setattr(Path, "rename", real_rename)
+
+    monkeypatch.setattr(routecheck, "promote", cut_promote)
+    with pytest.raises(KeyboardInterrupt):
+        main([*common, "--run-dir", str(tmp_path / "cut")])
+    monkeypatch.setattr(routecheck, "promote", real_promote)
+    assert not (tmp_path / "cut" / "checkpoints").exists()  # the first's went down, the practised's not yet up
+    assert main(["--resume", str(tmp_path / "cut"), "--no-progress", "--background-eval", "off"])["frames"] == 800
+    assert _rows(tmp_path / "cut") == rows and [r["frames"] for r in _rows(tmp_path / "cut" / "plain")] == ["160"]
+
 
 def test_a_long_way_trains_the_first_policy_on_when_the_practised_ones_is_long_too(
         tmp_path: Path, world: World, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -211,3 +237,49 @@ def test_the_check_applies_only_where_it_can_change_something(tmp_path: Path, wo
     assert not routecheck.applies(config(), world, LoopOptions(target_success=0.95))
     assert not routecheck.applies(config(), world, LoopOptions(ray=RayOptions()))
     assert not routecheck.applies({**config(), "init_from": "x.pt"}, world, LoopOptions())
+
+
+def _tree(path: Path) -> dict[str, str]:
+    return {str(p.relative_to(path)): p.read_text() for p in sorted(path.rglob("*")) if p.is_file()}
+
+
+def test_a_move_cut_short_anywhere_is_finished_by_the_resume(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The practised run's move up (``promote``), killed after any of its renames, is finished by
+    ``finish_promotion`` (what --resume calls first) into the layout of a move never cut short."""
+    def make(run: Path) -> None:
+        for root, tag in ((run, "first"), (run / routecheck.TRIAL_DIR, "practised")):
+            (root / "checkpoints").mkdir(parents=True)
+            for name in ("checkpoints/latest.pt", "config.json", "metrics.csv"):
+                (root / name).write_text(f"{tag} {name}")
+        (run / routecheck.TRIAL_DIR / "reward_curve.png").write_text("practised png")
+
+    clean = tmp_path / "clean"
+    make(clean)
+    routecheck.promote(clean)
+    want = _tree(clean)
+    assert want["checkpoints/latest.pt"] == "practised checkpoints/latest.pt"
+    assert want["plain/config.json"] == "first config.json" and not (clean / routecheck.TRIAL_DIR).exists()
+    assert not routecheck.finish_promotion(clean) and _tree(clean) == want  # nothing to finish: untouched
+    real = Path.rename
+    for k in range(9):  # 3 entries down, the partial directory's rename, 4 entries up, and one past the last
+        run = tmp_path / f"cut{k}"
+        make(run)
+        calls = []
+
+        def rename(self: Path, target: Path, k: int = k, calls: list[int] = calls) -> Path:
+            if len(calls) == k:
+                raise KeyboardInterrupt
+            calls.append(1)
+            return real(self, target)
+
+        monkeypatch.setattr(Path, "rename", rename)
+        cut = True
+        try:
+            routecheck.promote(run)
+            cut = False
+        except KeyboardInterrupt:
+            pass
+        monkeypatch.setattr(Path, "rename", real)
+        assert routecheck.finish_promotion(run) is cut, k
+        assert _tree(run) == want, k
+        assert not (run / "plain.partial").exists() and not (run / routecheck.TRIAL_DIR).exists()

@@ -171,16 +171,31 @@ def trial_config_of(config: dict[str, Any]) -> dict[str, Any]:
 
 
 def promote(path: Path) -> None:
-    """Move the run directory's files into ``PLAIN_DIR`` and the trial's (``TRIAL_DIR``) up in their place; each
-    step a rename, and a promotion cut short is finished by the next call."""
-    plain, trial = path / PLAIN_DIR, path / TRIAL_DIR
-    plain.mkdir(exist_ok=True)
-    for entry in sorted(path.iterdir()):
-        if entry.name not in (PLAIN_DIR, TRIAL_DIR):
-            entry.rename(plain / entry.name)
-    for entry in sorted(trial.iterdir()):
-        entry.rename(path / entry.name)
-    trial.rmdir()
+    """Move the run directory's files into ``PLAIN_DIR`` and the trial's (``TRIAL_DIR``) up in their place.
+
+    Each step is a rename: the first policy's files gather in ``PLAIN_DIR.partial``, renamed ``PLAIN_DIR`` once all
+    are there, then the trial's move up and its directory goes. A promotion cut short is finished by calling this
+    again (``--resume`` does, :func:`finish_promotion`): nothing is lost or moved twice."""
+    plain, partial, trial = path / PLAIN_DIR, path / f"{PLAIN_DIR}.partial", path / TRIAL_DIR
+    if not plain.exists():
+        partial.mkdir(exist_ok=True)
+        for entry in sorted(path.iterdir()):
+            if entry.name not in (PLAIN_DIR, partial.name, TRIAL_DIR):
+                entry.rename(partial / entry.name)
+        partial.rename(plain)
+    if trial.exists():
+        for entry in sorted(trial.iterdir()):
+            entry.rename(path / entry.name)
+        trial.rmdir()
+
+
+def finish_promotion(path: Path) -> bool:
+    """Finish a :func:`promote` of run directory ``path`` that was cut short (True), else do nothing (False)."""
+    started = (path / f"{PLAIN_DIR}.partial").is_dir() or (
+        (path / PLAIN_DIR).is_dir() and (path / TRIAL_DIR).is_dir())
+    if started:
+        promote(path)
+    return started
 
 
 # ---------------------------------------------------------------------------------------------- the steps
