@@ -1,4 +1,4 @@
-"""The route check (``PPOConfig.route_check``): once a map is solved, go on with the policy whose way is shorter.
+"""The route check (``PPOConfig.route_check``): once a map is solved, a long way found is set against a practised one.
 
 A specialist settles on its way round the posts where it first learns to fly, and keeps it. On three of ten fresh
 random maps the default preset's policy goes round the clutter through open ground, a path 16-39 % longer than the
