@@ -89,6 +89,13 @@ def imitation_configs(d: dict[str, Any]) -> tuple[ImitationConfig, ExpertConfig]
     return ImitationConfig(**d), ExpertConfig(**expert)
 
 
+def drone_config_from_dict(controller: dict[str, Any] | None) -> DroneConfig:
+    """The drone a run config flies: its ``controller`` table (:class:`ControllerConfig` fields) over the agile
+    defaults; None, a run config without the table, predates the agile envelope and keeps the legacy limits
+    (:meth:`ControllerConfig.from_dict`)."""
+    return DroneConfig(controller=ControllerConfig.from_dict(controller))
+
+
 def env_config_from_dict(d: dict[str, Any]) -> EnvConfig:
     """EnvConfig from a (partial) plain dict (nested ``reward``, ``randomization``; lists become tuples)."""
     d = dict(d)

@@ -28,7 +28,7 @@ from torchrl.envs import Compose, RewardSum, TransformedEnv
 from drone_nav.config import ConfigError, ControllerConfig, DroneConfig
 from drone_nav.config.env import EnvConfig
 from drone_nav.config.ppo import PPOConfig
-from drone_nav.config.preset import env_config_from_dict
+from drone_nav.config.preset import drone_config_from_dict, env_config_from_dict
 from drone_nav.envs.sources import WorldSource, world_source
 from drone_nav.rl import ppo
 from drone_nav.world.layout import World
@@ -148,7 +148,7 @@ class WorkerEnv:
         torch.set_num_threads(1)
         torch.manual_seed(ppo.iteration_seed(self.seed, self.worker, 101))
         env_cfg = env_config_from_dict(self.env)
-        drone_cfg = DroneConfig(controller=ControllerConfig.from_dict(self.controller))
+        drone_cfg = drone_config_from_dict(self.controller)
         base = DroneNavBatchEnv(world_source(self.world_source), num_envs=self.num_envs, env_cfg=env_cfg,
                                 drone_cfg=drone_cfg, nthread=self.nthread,
                                 seed=ppo.iteration_seed(self.seed, self.worker, 100))

@@ -42,11 +42,11 @@ from torchrl.objectives.value import GAE
 from tqdm import tqdm
 
 from drone_nav import task
-from drone_nav.config import ConfigError, ControllerConfig, DroneConfig
+from drone_nav.config import ConfigError
 from drone_nav.config.env import EnvConfig
 from drone_nav.config.expert import ImitationConfig
 from drone_nav.config.ppo import PPOConfig
-from drone_nav.config.preset import env_config_from_dict
+from drone_nav.config.preset import drone_config_from_dict, env_config_from_dict
 from drone_nav.envs.core import NavCore
 from drone_nav.envs.sources import MixedWorlds
 from drone_nav.rl import ppo
@@ -220,7 +220,7 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
     torch.set_num_threads(cfg.torch_threads)
     torch.manual_seed(cfg.seed)
     # A config without a controller table predates the agile envelope: its drone keeps the legacy limits.
-    drone_cfg = DroneConfig(controller=ControllerConfig.from_dict(config.get("controller")))
+    drone_cfg = drone_config_from_dict(config.get("controller"))
     # Evaluation draws from the whole count range whatever the curriculum's state: the same worlds each time.
     judged = dataclasses.replace(world, levels=0) if isinstance(world, MixedWorlds) else world
     eval_core = NavCore(judged, cfg.eval_episodes, env_cfg=env_cfg.for_evaluation(), drone_cfg=drone_cfg,

@@ -20,10 +20,10 @@ from torch import nn
 from torchrl.data import Bounded
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from drone_nav.config import ControllerConfig, DroneConfig
+from drone_nav.config import DroneConfig
 from drone_nav.config.env import EnvConfig
 from drone_nav.config.ppo import PPOConfig
-from drone_nav.config.preset import env_config_from_dict
+from drone_nav.config.preset import drone_config_from_dict, env_config_from_dict
 from drone_nav.rl.checkpoint import load_checkpoint, world_from_description
 from drone_nav.rl.models import ACTION_DIM, make_actor
 from drone_nav.rl.ppo import RunningStats
@@ -85,7 +85,7 @@ class PolicyPilot:
             loc, scale = stats.loc_scale()
         else:
             loc, scale = torch.zeros(d), torch.ones(d)
-        drone_cfg = DroneConfig(controller=ControllerConfig.from_dict(config.get("controller")))
+        drone_cfg = drone_config_from_dict(config.get("controller"))
         return cls(actor, loc, scale, env_cfg, ppo_cfg, world_from_description(state["world"]), source, drone_cfg)
 
     @classmethod

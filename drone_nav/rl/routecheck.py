@@ -36,9 +36,9 @@ from typing import Any
 import numpy as np
 
 from drone_nav import task
-from drone_nav.config import ControllerConfig, DroneConfig
+from drone_nav.config import DroneConfig
 from drone_nav.config.ppo import PPOConfig
-from drone_nav.config.preset import env_config_from_dict
+from drone_nav.config.preset import drone_config_from_dict
 from drone_nav.envs.core import NavCore
 from drone_nav.envs.sources import MixedWorlds
 from drone_nav.flights import Pilot, fly
@@ -86,8 +86,8 @@ def applies(config: dict[str, Any], world: World | MixedWorlds, opts: LoopOption
         return False
     if cfg.practice_below_slack is None:  # every map is practised already: the trial would be the run itself
         return False
-    drone = _drone(config)
-    return widest_slack(world, drone.airframe.footprint_radius) >= cfg.practice_below_slack
+    footprint = drone_config_from_dict(config.get("controller")).airframe.footprint_radius  # as the loop's gate
+    return widest_slack(world, footprint) >= cfg.practice_below_slack
 
 
 @dataclasses.dataclass
@@ -117,7 +117,7 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
     if first.ckpt is None:  # unsolved in the whole budget (nothing to choose), or stopped by --stop-after
         assert first.ended is not None
         return first.ended
-    ratio_a = _ratio(world, first.ckpt, config)
+    ratio_a = _ratio(world, first.ckpt)
     record: dict[str, Any] = {"threshold": cfg.route_check, "plain": _trial_record(first.ckpt, ratio_a),
                               "practised": None, "kept": "plain"}
     if ratio_a <= cfg.route_check:
@@ -139,7 +139,7 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
         record["practised"] = {"path_ratio": None, "solved_frames": None, "frames": _frames(_latest(trial_dir))}
         say("route check: the practised policy did not solve the map: the first trains on")
         return _go_on(config, record, world, run, first.ckpt, opts)
-    ratio_b = _ratio(world, second.ckpt, trial_config)
+    ratio_b = _ratio(world, second.ckpt)
     record["practised"] = _trial_record(second.ckpt, ratio_b)
     if ratio_b > cfg.route_check:  # long too: the first, which had the head start, trains on
         say(f"route check: the practised policy flies {ratio_b:.2f}x the shortest way, over route_check too: the "
@@ -207,10 +207,6 @@ def _notice(opts: LoopOptions) -> Callable[[str], None]:
     return say
 
 
-def _drone(config: dict[str, Any]) -> DroneConfig:
-    return DroneConfig(controller=ControllerConfig.from_dict(config.get("controller")))
-
-
 def _latest(path: Path) -> dict[str, Any] | None:
     f = path / "checkpoints" / "latest.pt"
     return load_checkpoint(f) if f.is_file() else None
@@ -225,10 +221,10 @@ def _trial_record(ckpt: dict[str, Any], ratio: float) -> dict[str, Any]:
             "solved_frames": ckpt["history"]["solved_frames"], "frames": int(ckpt["frames"])}
 
 
-def _ratio(world: World, ckpt: dict[str, Any], config: dict[str, Any]) -> float:
+def _ratio(world: World, ckpt: dict[str, Any]) -> float:
+    """:func:`path_ratio` of the checkpoint's policy, under the configs it was trained with."""
     pilot = PolicyPilot.from_state(ckpt)
-    return path_ratio(world, pilot, PPOConfig.from_dict(config["ppo"]), env_config_from_dict(config["env"]),
-                      _drone(config))
+    return path_ratio(world, pilot, pilot.ppo_cfg, pilot.env_cfg, pilot.drone_cfg)
 
 
 def _to_solve(config: dict[str, Any], world: World, run: RunDir, ckpt: dict[str, Any] | None,
