@@ -95,6 +95,9 @@ class EvalArgs:
     expert_law: Literal["track", "trace", "mintime"] | None = None
     """The expert's law (``ExpertConfig.law``; default: its default, ``track``): ``mintime`` plans each world's
     minimum-time flight once (seconds per world) and tracks it."""
+    expert_guard: float | None = None
+    """The trace law's look-ahead guard, s (``ExpertConfig.guard_horizon``; default 0, off): it slows where its own
+    flight, predicted through the velocity loop, would come within 0.05 m of a post. Needs --expert-law trace."""
     layout: Path | None = None
     """World file (.txt/.csv plain map, or .json)."""
     style: str | None = None
@@ -172,6 +175,10 @@ def _parse(argv: Sequence[str] | None) -> EvalArgs:
         raise UsageError("--baseline-speed", "needs --baseline pid or --baseline expert")
     if args.expert_law is not None and args.baseline != "expert":
         raise UsageError("--expert-law", "needs --baseline expert")
+    if args.expert_guard is not None and (args.baseline != "expert" or args.expert_law != "trace"):
+        raise UsageError("--expert-guard", "needs --baseline expert --expert-law trace")
+    if args.expert_guard is not None and not (math.isfinite(args.expert_guard) and args.expert_guard >= 0.0):
+        raise UsageError("--expert-guard", f"must be a finite time >= 0 s, got {args.expert_guard}")
     if min(args.video_size) < 1:
         raise UsageError("--video-size", f"W and H must be >= 1 pixel, got {' '.join(map(str, args.video_size))}")
     if sum(x is not None for x in (args.layout, args.style, args.suite)) > 1:
@@ -385,7 +392,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             from drone_nav.expert import ExpertPilot
 
             bcfg = ExpertConfig(**({} if args.baseline_speed is None else {"speed": args.baseline_speed}),
-                                **({} if args.expert_law is None else {"law": args.expert_law}))
+                                **({} if args.expert_law is None else {"law": args.expert_law}),
+                                **({} if args.expert_guard is None else {"guard_horizon": args.expert_guard}))
             pilots["baseline"] = ExpertPilot(bcfg)
         else:
             bcfg = BaselineConfig() if args.baseline_speed is None else BaselineConfig(speed=args.baseline_speed)

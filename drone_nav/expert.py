@@ -180,11 +180,11 @@ class ExpertPilot:
             self.origin[i] = origin  # type: ignore[index]
             self.goal_xy[i] = worlds[i].goal[:2]  # type: ignore[index]
         self._path.count[ids] = 0  # type: ignore[union-attr]  # the track law plans at the first step
+        ctrl = core.drone_cfg.controller  # type: ignore[attr-defined]
+        self._kp_vel, self._period = ctrl.kp_vel_xy, 1.0 / ctrl.velocity_hz
         if self.cfg.law == "mintime":
             if self._flight is None or len(self._flight.count) != n:
                 self._flight = _Flights(n)
-            ctrl = core.drone_cfg.controller  # type: ignore[attr-defined]
-            self._kp_vel, self._period = ctrl.kp_vel_xy, 1.0 / ctrl.velocity_hz
             for i in ids:
                 plan = self._mintime_plan(worlds[i], ctrl.max_acc_xy, ctrl.max_rate_rp)
                 if plan is None:
@@ -338,11 +338,52 @@ class ExpertPilot:
             speed = np.minimum(speed, self._stop_cap(arrive_speed, goal_xy - pos_xy, ahead * speed_now))
         k = np.clip(np.round(c.carrot_time * np.maximum(speed, speed_now) / c.step).astype(np.int64),
                     1, c.trace_steps)
-        d = pts[np.arange(n), k] - pos_xy
-        norm = np.linalg.norm(d, axis=1)
-        u = np.where(norm[:, None] > 1e-6, d / np.maximum(norm, 1e-9)[:, None], 0.0)
+        if c.guard_horizon > 0.0:
+            speed = self._guard(pos_xy, vel_xy, pts, k, speed, ahead)
+        u = self._aim(pts, k, pos_xy)
         moving = np.any(dirs != 0.0, axis=(1, 2))
         return np.where(moving[:, None], u * speed[:, None], 0.0)
+
+    @staticmethod
+    def _aim(pts: np.ndarray, k: np.ndarray, pos_xy: np.ndarray) -> np.ndarray:
+        """(N, 2): unit vectors from ``pos_xy`` (N, 2) to point ``k`` (N,) of the traced paths ``pts`` (N, J + 1, 2)
+        (zero where they coincide)."""
+        d = pts[np.arange(len(pts)), k] - pos_xy
+        norm = np.linalg.norm(d, axis=1)
+        return np.where(norm[:, None] > 1e-6, d / np.maximum(norm, 1e-9)[:, None], 0.0)
+
+    def _guard(self, pos_xy: np.ndarray, vel_xy: np.ndarray, pts: np.ndarray, k: np.ndarray, speed: np.ndarray,
+               ahead: np.ndarray) -> np.ndarray:
+        """(N,) m/s: ``speed`` x the largest of ``guard_scales`` that the look-ahead guard lets through (see
+        :class:`ExpertConfig`). Each is flown forward ``guard_horizon`` s: from the drone's position ``pos_xy`` and
+        velocity ``vel_xy`` (N, 2), after its command delay (``ahead`` less ``predict``, s) at the present velocity,
+        aiming along the traced paths ``pts`` (N, J + 1, 2) ``k`` (N,) points ahead of the nearest one (the law's
+        aim), through a first-order velocity loop of time constant 1 / kp_vel_xy, in steps of the control period.
+        The fastest that keeps ``guard_clearance`` (or the clearance now, where that is less) wins; where none
+        does, the one that comes least close."""
+        c = self.cfg
+        n = len(pos_xy)
+        scales = np.asarray(c.guard_scales)
+        m = len(scales)
+        env = np.repeat(np.arange(n), m)  # (N M,): environment of each (drone, scale) pair
+        cap = (speed[:, None] * scales[None, :]).reshape(-1)
+        delay = np.maximum(ahead - c.predict, 0.0)
+        p = np.repeat(pos_xy + delay[:, None] * vel_xy, m, axis=0)
+        v = np.repeat(vel_xy, m, axis=0)
+        paths, offset = pts[env], k[env]
+        blend = 1.0 - np.exp(-self._kp_vel * self._period)
+        least = np.full(n * m, np.inf)
+        for _ in range(max(1, round(c.guard_horizon / self._period))):
+            near = np.argmin(np.sum((paths - p[:, None, :]) ** 2, axis=2), axis=1)
+            aim = self._aim(paths, np.minimum(near + offset, c.trace_steps), p)
+            v = v + blend * (aim * cap[:, None] - v)
+            p = p + self._period * v
+            least = np.minimum(least, self._clearance(env, p[:, None, :])[:, 0])
+        least = least.reshape(n, m)
+        now = self._clearance(np.arange(n), pos_xy[:, None, :])[:, 0]
+        safe = least >= np.minimum(c.guard_clearance, now)[:, None]
+        pick = np.where(safe.any(axis=1), np.argmax(safe, axis=1), np.argmax(least, axis=1))
+        return speed * scales[pick]
 
     # ------------------------------------------------------------------------------------------ track law
     def _plan(self, env: np.ndarray, start: np.ndarray, speed0: np.ndarray) -> None:

@@ -41,6 +41,8 @@ def _wall(path: Path) -> Path:
     (["--baseline-speed", "1e6"], "--baseline-speed"),
     (["--baseline-speed", "-3"], "--baseline-speed"),
     (["--expert-law", "mintime"], "--expert-law"),   # the pilot here is the PID baseline
+    (["--expert-guard", "1"], "--expert-guard"),     # the guard is the expert's trace law's
+    (["--baseline", "expert", "--expert-law", "trace", "--expert-guard", "nan"], "--expert-guard"),
     (["--video", "v.mp4", "--video-size", "0", "0"], "--video-size"),
     (["--video", "v.mp4", "--video-size", "100000", "100000"], "--video-size"),
     (["--video", "v.mp4", "--video-size", "1281", "720"], "--video-size"),   # the offscreen buffer is 1280 x 720

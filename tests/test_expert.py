@@ -100,6 +100,31 @@ def test_soft_margin_expert_threads_a_narrow_gap_that_the_hard_margin_grazes() -
     assert np.all(soft.outcome == task.ARRIVED)
 
 
+@pytest.mark.parametrize("name", ["hm-staggered-rows", "hm-rotated-grid"])
+def test_guard_keeps_the_trace_law_clear_of_the_posts_its_momentum_meets(name: str) -> None:
+    """Two hand-made layouts with 0.23-0.26 m a side: the trace law turns round a post later than its velocity
+    loop can follow and meets it in most episodes; with the look-ahead guard (it slows where its own flight,
+    predicted through that loop, would come too close) every episode arrives."""
+    from drone_nav.world import load_world
+
+    world = load_world(Path(__file__).parents[1] / "eval" / "suites" / "handmade" / f"{name}.json")
+    trace = {"law": "trace", "speed": 8.0}
+    bare = fly(NavCore(world, 10, seed=0), ExpertPilot(ExpertConfig(**trace)))
+    guarded = fly(NavCore(world, 10, seed=0), ExpertPilot(ExpertConfig(guard_horizon=1.2, **trace)))
+    assert np.sum(bare.outcome == task.COLLISION) >= 5
+    assert np.all(guarded.outcome == task.ARRIVED)
+
+
+def test_guard_leaves_the_trace_law_alone_where_there_is_room() -> None:
+    """In a sparse world the guard never has to slow the law: the flights are the same, step for step."""
+    world = generate(WorldConfig(style="random", count=8), np.random.default_rng(2))
+    trace = {"law": "trace", "speed": 8.0}
+    bare = fly(NavCore(world, 4, seed=0), ExpertPilot(ExpertConfig(**trace)))
+    guarded = fly(NavCore(world, 4, seed=0), ExpertPilot(ExpertConfig(guard_horizon=1.2, **trace)))
+    assert np.all(bare.outcome == task.ARRIVED)
+    np.testing.assert_array_equal(guarded.cmd, bare.cmd)
+
+
 def test_expert_dodges_a_mover_coming_head_on() -> None:
     """A post moving down the start-goal diagonal at 2 m/s: blind to movers, the expert flies into it;
     seeing them, it steps aside and arrives."""
@@ -175,6 +200,9 @@ def test_expert_refuses_to_fly_before_reset() -> None:
                                                      (ExpertConfig, "min_speed", 11.0),
                                                      (ExpertConfig, "law", "fast"), (ExpertConfig, "decel", 0.0),
                                                      (ExpertConfig, "path_points", 0),
+                                                     (ExpertConfig, "guard_horizon", -0.5),
+                                                     (ExpertConfig, "guard_scales", ()),
+                                                     (ExpertConfig, "guard_scales", (1.0, 1.5)),
                                                      (ImitationConfig, "beta_decay", 1.5),
                                                      (ImitationConfig, "critic_warmup", -1),
                                                      (ImitationConfig, "final_fit_steps", -1)])

@@ -58,3 +58,20 @@ def test_world_table_splits_into_the_mix_and_a_world_config() -> None:
                                    "moving": 2})
     assert mix == {"styles": ["gaps"], "count_max": 9}
     assert base.bounds == (-3, -3, 20, 20) and base.moving == 2
+
+
+def test_expert_guard_scales_come_back_the_same_from_toml_and_from_a_run_config(tmp_path: Path) -> None:
+    """An array in the preset (and in config.json, where a resumed run reads it) is the ExpertConfig's tuple."""
+    import dataclasses
+    import json
+
+    from drone_nav.config.preset import imitation_configs
+
+    path = tmp_path / "p.toml"
+    path.write_text("[imitation]\niterations = 2\n[imitation.expert]\nguard_horizon = 1.0\nguard_scales = [1.0, 0.5]\n")
+    preset = load_preset(path)
+    assert preset.imitation is not None
+    icfg, ecfg = preset.imitation
+    assert ecfg.guard_scales == (1.0, 0.5) and ecfg.guard_horizon == 1.0
+    stored = json.loads(json.dumps({**dataclasses.asdict(icfg), "expert": dataclasses.asdict(ecfg)}))
+    assert imitation_configs(stored) == (icfg, ecfg)

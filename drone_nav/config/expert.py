@@ -92,6 +92,18 @@ class ExpertConfig:
     t + ``mover_window`` s, s (0: ignore movers, as the static map does)."""
     mover_margin: float = 0.3
     """Clearance kept from that strip beyond the footprint, m."""
+    guard_horizon: float = 0.0
+    """Trace: a look-ahead guard on the command, s (0: off, the law as measured before it). The drone answers a new
+    command only through its velocity loop (time constant 1 / kp_vel_xy), so its momentum can carry it into a post
+    on the outside of a turn that the traced path clears. With the guard, each step the expert flies its own law
+    forward this long from the drone's state (the traced path, the carrot, that lag) at the command's speed x
+    ``guard_scales`` and takes the fastest whose predicted flight keeps ``guard_clearance``."""
+    guard_clearance: float = 0.05
+    """Trace: clearance beyond the footprint (``drone_radius``) the guard's predicted flight must keep, m (or the
+    clearance the drone has now, where that is less)."""
+    guard_scales: tuple[float, ...] = (1.0, 0.8, 0.6, 0.45, 0.3, 0.15)
+    """Trace: fractions of the law's speed the guard tries, fastest first (where none keeps the clearance: the one
+    whose flight comes least close)."""
     # ------------------------------------------------------------------ the "track" law
     a_acc: float = 8.5
     """Track: acceleration of the speed profile along the path, m/s^2 (the envelope's max_acc_xy is 9.28)."""
@@ -169,7 +181,10 @@ class ExpertConfig:
             raise base.ConfigError(self, "mintime_intervals", f"must be >= 4, got {self.mintime_intervals}")
         base.non_negative_int(self, "band_iterations", "curvature_smooth")
         base.one_of(self, "law", ("track", "trace", "mintime"))
-        base.non_negative(self, "margin", "predict", "mover_window", "mover_margin", "soft_margin", "soft_weight")
+        base.non_negative(self, "margin", "predict", "mover_window", "mover_margin", "soft_margin", "soft_weight",
+                          "guard_horizon", "guard_clearance")
+        if not self.guard_scales or any(not 0.0 < x <= 1.0 for x in self.guard_scales):
+            raise base.ConfigError(self, "guard_scales", f"must be fractions in (0, 1], got {self.guard_scales}")
         base.positive_int(self, "n_dirs", "trace_steps")
         if self.min_speed > self.speed:
             raise base.ConfigError(self, "min_speed", f"{self.min_speed} m/s is above speed {self.speed} m/s")

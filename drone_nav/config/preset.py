@@ -86,6 +86,8 @@ def imitation_configs(d: dict[str, Any]) -> tuple[ImitationConfig, ExpertConfig]
     expert = dict(d.pop("expert", {}))
     for cls, kw in ((ImitationConfig, d), (ExpertConfig, expert)):
         reject_unknown(cls, kw)
+    if isinstance(expert.get("guard_scales"), list):  # TOML and JSON arrays
+        expert["guard_scales"] = tuple(expert["guard_scales"])
     return ImitationConfig(**d), ExpertConfig(**expert)
 
 
