@@ -172,6 +172,18 @@ def test_eval_expert_law_flag_picks_the_law(tmp_path: Path) -> None:
     assert fast["mean_time_to_goal_s"] < track["mean_time_to_goal_s"]
 
 
+def test_eval_expert_guard_flag_reaches_the_trace_law() -> None:
+    """``--expert-guard`` is the trace law's look-ahead guard: recorded in the metadata, and on the hand-made staggered
+    rows it turns the bare law's collisions into arrivals."""
+    layout = Path(__file__).parents[1] / "eval" / "suites" / "handmade" / "hm-staggered-rows.json"
+    base = ["--baseline", "expert", "--expert-law", "trace", "--baseline-speed", "8", "--layout", str(layout),
+            "--episodes", "3"]
+    bare, guarded = eval_main(base), eval_main([*base, "--expert-guard", "1.2"])
+    assert bare["meta"]["baseline"]["guard_horizon"] == 0.0 and guarded["meta"]["baseline"]["guard_horizon"] == 1.2
+    assert bare["worlds"][0]["collision_rate"] >= 2 / 3
+    assert guarded["worlds"][0]["success_rate"] == 1.0
+
+
 def test_eval_min_time_reference_lies_between_the_accel_bound_and_the_flight(tmp_path: Path) -> None:
     layout = tmp_path / "map.txt"
     layout.write_text("4, 6\n6.5, 4.5, 0.4\n")
