@@ -36,6 +36,9 @@ def test_gymnasium_checker_passes() -> None:
         check_env(DroneNavEnv(), skip_render_check=True)
         check_env(DroneNavEnv(GeneratedWorlds(WorldConfig()), env_cfg=EnvConfig(obs_mode="ranger")),
                   skip_render_check=True)
+        check_env(DroneNavEnv(GeneratedWorlds(WorldConfig(moving=3)),
+                              env_cfg=EnvConfig(obs_mode="ranger", obs_movers=2, ray_history=1)),
+                  skip_render_check=True)
 
 
 def test_registered_ids_make() -> None:

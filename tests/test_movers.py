@@ -114,3 +114,37 @@ def test_range_history_shows_a_mover_coming_and_nothing_when_all_stands_still() 
     assert np.all(np.abs(o[:, 12:]) < 1e-3)  # hovering in a static world (the drone itself drifts < mm)
     with pytest.raises(ConfigError, match="ray_history"):
         EnvConfig(ray_history=2)  # the paper observation has no rays
+
+
+def test_tracked_movers_observation_nearest_first_with_empty_and_far_slots() -> None:
+    cfg = EnvConfig(obs_mode="ranger", n_rays=4, ray_range=6.0, start_noise=0.0, obs_movers=3)
+    assert cfg.obs_dim == 4 + 4 + 15
+    # A 0.3 m mover 5 m out on +x flying at the drone, a 0.5 m one 3 m out on +y, one 9 m away (out of range).
+    core = NavCore(_world([(5.0, 0.0, 0.3, 3.0, -2.0, 0.0), (0.0, 3.0, 0.5, 3.0, 0.0, 1.0),
+                           (9.0, 9.0, 0.5, 3.0, 1.0, 1.0)]), 1, env_cfg=cfg, seed=0)
+    fp = core.drone_cfg.airframe.footprint_radius
+    obs = core.reset()
+    slots = obs[0, 8:].reshape(3, 5)
+    np.testing.assert_allclose(slots[0], [0.0, 3.0 / 6, 0.0, 1.0 / 12, (3.0 - 0.5 - fp) / 6], atol=1e-6)
+    np.testing.assert_allclose(slots[1], [5.0 / 6, 0.0, -2.0 / 12, 0.0, (5.0 - 0.3 - fp) / 6], atol=1e-6)
+    np.testing.assert_array_equal(slots[2], [0.0, 0.0, 0.0, 0.0, 1.0])  # beyond ray_range: an empty slot
+    for _ in range(60):  # the +x mover closes at 2 m/s and becomes the nearest
+        obs, _, _, code = core.step(np.zeros((1, 2)))
+    slots = obs[0, 8:].reshape(3, 5)
+    rel = core._movers[0, 0, :2] - core.sim.pos[0, :2]
+    np.testing.assert_allclose(slots[0, :2], rel / 6.0, atol=1e-6)
+    assert slots[0, 2] == pytest.approx(-2.0 / 12) and slots[0, 4] < slots[1, 4]
+    assert core.tracked_movers().shape == (1, 15)
+
+
+def test_tracked_movers_observation_refusals_and_a_world_without_movers() -> None:
+    from drone_nav.config import ConfigError
+
+    for bad in (-1, 1.5, True):
+        with pytest.raises(ConfigError, match="obs_movers"):
+            EnvConfig(obs_mode="ranger", obs_movers=bad)
+    with pytest.raises(ConfigError, match=r"obs_movers.*ranger"):
+        EnvConfig(obs_movers=2)
+    cfg = EnvConfig(obs_mode="ranger", n_rays=4, start_noise=0.0, obs_movers=2)
+    obs = NavCore(_world([]), 2, env_cfg=cfg, seed=0).reset()
+    np.testing.assert_array_equal(obs[:, 8:], np.tile([0.0, 0.0, 0.0, 0.0, 1.0], (2, 2)))

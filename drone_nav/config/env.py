@@ -139,6 +139,12 @@ class EnvConfig:
     fastest at the drone, appended last (2 values; (0, 0) where it is flat). What a global planner on a known
     map hands a local policy: which way round the obstacles ahead leads to the goal, beyond what the rays see.
     Needs a collision-free way from the start in every world (the field is computed once per world)."""
+    obs_movers: int = 0
+    """Ranger mode: also observe the ``obs_movers`` nearest moving cylinders (what an obstacle tracker reports),
+    nearest surface first, 5 values each, appended last: the centre relative to the drone / ``ray_range`` (x, y),
+    the velocity / ``max_command_speed`` (x, y), and the gap from the drone's footprint to the surface / ``ray_range``
+    (0 in contact); a slot with no mover, or one whose centre is beyond ``ray_range``, reads (0, 0, 0, 0, 1). One
+    scan of ranges shows where a mover is, not where it goes."""
     history_stride: int = 5
     """Control steps per history interval (5 = 0.1 s at 50 Hz)."""
     arrive_speed: float | None = None
@@ -246,6 +252,10 @@ class EnvConfig:
             raise base.ConfigError(self, "ray_history", f"needs an integer >= 0, got {self.ray_history!r}")
         if self.ray_history and self.obs_mode != "ranger":
             raise base.ConfigError(self, "ray_history", "needs obs_mode 'ranger' (the paper observation has no rays)")
+        if not (isinstance(self.obs_movers, int) and not isinstance(self.obs_movers, bool) and self.obs_movers >= 0):
+            raise base.ConfigError(self, "obs_movers", f"needs an integer >= 0, got {self.obs_movers!r}")
+        if self.obs_movers and self.obs_mode != "ranger":
+            raise base.ConfigError(self, "obs_movers", "needs obs_mode 'ranger' (it is scaled by ray_range)")
         if not isinstance(self.obs_guide, bool):
             raise base.ConfigError(self, "obs_guide", f"must be true or false, got {self.obs_guide!r}")
         if self.altitude is not None:
@@ -273,4 +283,5 @@ class EnvConfig:
     @property
     def obs_dim(self) -> int:
         """Observation size."""
-        return 4 + (self.n_rays * (1 + self.ray_history) if self.obs_mode == "ranger" else 0) + 2 * self.obs_guide
+        rays = self.n_rays * (1 + self.ray_history) if self.obs_mode == "ranger" else 0
+        return 4 + rays + 2 * self.obs_guide + 5 * self.obs_movers

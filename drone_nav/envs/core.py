@@ -421,6 +421,8 @@ class NavCore:
             parts.append((ranges[:, None, :] - then).reshape(len(obs), -1))  # type: ignore[index]
         if cfg.obs_guide:
             parts.append(self.guide())
+        if cfg.obs_movers:
+            parts.append(self.tracked_movers())
         return obs if len(parts) == 1 else np.concatenate(parts, axis=1).astype(np.float32)
 
     def guide(self) -> np.ndarray:
@@ -437,6 +439,30 @@ class NavCore:
         norm = np.linalg.norm(g, axis=1, keepdims=True)
         flat = np.ptp(f, axis=1, keepdims=True) < 1e-9
         return np.where(flat | (norm < 1e-9), 0.0, g / np.maximum(norm, 1e-9)).astype(np.float32)
+
+    def tracked_movers(self) -> np.ndarray:
+        """(N, 5 ``obs_movers``) float32, the ``obs_movers`` observation (see :class:`EnvConfig`): the moving
+        cylinders whose centres are within ``ray_range``, nearest surface first, as (dx, dy) / ray_range,
+        (vx, vy) / max_command_speed and gap / ray_range; empty slots (0, 0, 0, 0, 1)."""
+        cfg = self.env_cfg
+        k, rng = cfg.obs_movers, cfg.ray_range
+        out = np.zeros((self.nsim, k, 5), dtype=np.float32)
+        out[..., 4] = 1.0
+        if self._movers.shape[1]:
+            rel = self._movers[..., :2] - self.sim.pos[:, None, :2]  # (N, S, 2)
+            centre = np.hypot(rel[..., 0], rel[..., 1])
+            gap = centre - self._mover_r - self._footprint
+            seen = (self._mover_r > 0) & (centre <= rng)
+            gap = np.where(seen, gap, np.inf)
+            order = np.argsort(gap, axis=1, kind="stable")[:, :k]  # (N, min(k, S))
+            pick = np.take_along_axis(seen, order, axis=1)
+            rows = np.arange(self.nsim)[:, None]
+            vals = np.concatenate([rel[rows, order] / rng,
+                                   np.clip(self._movers[rows, order, 2:4] / cfg.max_command_speed, -1.0, 1.0),
+                                   np.clip(gap[rows, order] / rng, 0.0, 1.0)[..., None]], axis=-1)
+            m = order.shape[1]
+            out[:, :m] = np.where(pick[..., None], vals, out[:, :m])
+        return out.reshape(self.nsim, 5 * k)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray], np.ndarray]:
         """Apply actions (N, 2) in [-1, 1] (clipped) for one control period.
