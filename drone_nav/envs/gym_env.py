@@ -22,7 +22,7 @@ from drone_nav.world.layout import World
 
 def observation_space(cfg: EnvConfig) -> gym.spaces.Box:
     """Box of the observation: 4 unbounded task values, then ``n_rays`` ranges in [0, 1] (ranger mode) and
-    ``ray_history`` x ``n_rays`` range changes in [-1, 1]."""
+    ``ray_history`` x ``n_rays`` range changes, the guide (2) and the tracked movers (5 per slot), all in [-1, 1]."""
     low = np.full(cfg.obs_dim, -np.inf, dtype=np.float32)
     high = np.full(cfg.obs_dim, np.inf, dtype=np.float32)
     if cfg.obs_mode == "ranger":
