@@ -136,8 +136,8 @@ class EnvConfig:
     obs_guide: bool = False
     """Also observe the map's way to the goal: the unit direction (x, y) in which the world's geodesic distance
     field (the one of ``progress_distance = 'geodesic'``: ``geodesic_margin``, ``geodesic_weight``) falls
-    fastest at the drone, appended last (2 values; (0, 0) where it is flat). What a global planner on a known
-    map hands a local policy: which way round the obstacles ahead leads to the goal, beyond what the rays see.
+    fastest at the drone, appended after the ranges (2 values; (0, 0) where it is flat). What a global planner on a
+    known map hands a local policy: which way round the obstacles ahead leads to the goal, beyond what the rays see.
     Needs a collision-free way from the start in every world (the field is computed once per world)."""
     obs_movers: int = 0
     """Ranger mode: also observe the ``obs_movers`` nearest moving cylinders (what an obstacle tracker reports),
