@@ -252,8 +252,7 @@ class EnvConfig:
             raise base.ConfigError(self, "ray_history", f"needs an integer >= 0, got {self.ray_history!r}")
         if self.ray_history and self.obs_mode != "ranger":
             raise base.ConfigError(self, "ray_history", "needs obs_mode 'ranger' (the paper observation has no rays)")
-        if not (isinstance(self.obs_movers, int) and not isinstance(self.obs_movers, bool) and self.obs_movers >= 0):
-            raise base.ConfigError(self, "obs_movers", f"needs an integer >= 0, got {self.obs_movers!r}")
+        base.non_negative_int(self, "obs_movers")
         if self.obs_movers and self.obs_mode != "ranger":
             raise base.ConfigError(self, "obs_movers", "needs obs_mode 'ranger' (it is scaled by ray_range)")
         if not isinstance(self.obs_guide, bool):
