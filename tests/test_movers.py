@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -148,3 +149,61 @@ def test_tracked_movers_observation_refusals_and_a_world_without_movers() -> Non
     cfg = EnvConfig(obs_mode="ranger", n_rays=4, start_noise=0.0, obs_movers=2)
     obs = NavCore(_world([]), 2, env_cfg=cfg, seed=0).reset()
     np.testing.assert_array_equal(obs[:, 8:], np.tile([0.0, 0.0, 0.0, 0.0, 1.0], (2, 2)))
+
+
+def test_mover_gap_is_the_nearest_movers_surface_from_the_footprint() -> None:
+    core = NavCore(_world([(5.0, 0.0, 0.3, 3.0, -2.0, 0.0), (0.0, 3.0, 0.5, 3.0, 0.0, 1.0)]), 2,
+                   env_cfg=EnvConfig(start_noise=0.0), seed=0)
+    fp = core.drone_cfg.airframe.footprint_radius
+    core.reset()
+    np.testing.assert_allclose(core.mover_gap(), 3.0 - 0.5 - fp, atol=1e-9)  # the +y one, 2.5 m surface
+    for _ in range(60):  # the +x mover closes at 2 m/s: 1.2 s later its surface is 2.5 m out, then nearer
+        core.step(np.zeros((2, 2)))
+    centres = core._movers[0, :, :2] - core.sim.pos[0, :2]
+    want = (np.hypot(centres[:, 0], centres[:, 1]) - np.array([0.3, 0.5])).min() - fp
+    assert core.mover_gap()[0] == pytest.approx(want, abs=1e-9)
+    assert core.clearance()[0] <= core.mover_gap()[0] + 1e-12  # clearance also counts the movers
+    assert np.all(np.isinf(NavCore(_world([]), 2, seed=0).mover_gap()))
+
+
+def test_dagger_weighs_up_the_labels_taken_near_a_mover(monkeypatch: pytest.MonkeyPatch) -> None:
+    """ImitationConfig.mover_weight: the labels fitted carry 1 + w * max(0, 1 - gap / mover_gap), gap the
+    drone's distance to the nearest mover when the label was taken; the round logs the share near a mover."""
+    import torch
+    from torchrl.data import Bounded
+
+    from drone_nav.config import ConfigError
+    from drone_nav.config.expert import ExpertConfig, ImitationConfig
+    from drone_nav.config.ppo import PPOConfig
+    from drone_nav.rl import imitation
+    from drone_nav.rl.models import make_actor
+
+    w = imitation.mover_weights(torch.tensor([0.0, 0.25, 1.0, 3.0, math.inf]), 4.0, 1.0)
+    torch.testing.assert_close(w, torch.tensor([5.0, 4.0, 1.0, 1.0, 1.0]))
+    for bad in ({"mover_weight": -1.0}, {"mover_gap": 0.0}):
+        with pytest.raises(ConfigError, match=next(iter(bad))):
+            ImitationConfig(**bad)
+
+    seen: list[torch.Tensor | None] = []
+    fit = imitation._fit
+
+    def spy(net, opt, x, y, w, *args, **kwargs):  # type: ignore[no-untyped-def]
+        seen.append(None if w is None else w.clone())
+        return fit(net, opt, x, y, w, *args, **kwargs)
+
+    monkeypatch.setattr(imitation, "_fit", spy)
+    # Two movers crossing the start's way at 1.5 m/s: the drones meet them within the round.
+    world = _world([(3.0, 3.0, 0.4, 3.0, -1.5, 1.5), (5.0, 2.0, 0.4, 3.0, -1.5, 0.0)])
+    env_cfg = EnvConfig(obs_mode="ranger", n_rays=8, max_episode_steps=150)
+    ppo_cfg = PPOConfig(num_envs=4, frames_per_batch=400, minibatch_size=200, total_frames=400, seed=1)
+    torch.manual_seed(0)
+    actor = make_actor(ppo_cfg, env_cfg.obs_dim, Bounded(low=-1.0, high=1.0, shape=(2,), dtype=torch.float32))
+    icfg = ImitationConfig(iterations=1, steps_per_iteration=100, fit_steps=2, minibatch_size=64, eval_every=0,
+                           mover_weight=4.0, mover_gap=1.5)
+    row = imitation.dagger(world, env_cfg, ppo_cfg, icfg, ExpertConfig(speed=5.0, law="trace"), actor, None,
+                           progress=False).rounds[-1]
+    (weights,) = seen
+    assert weights is not None and weights.shape == (400,)
+    near = float((weights > 1.0).float().mean())
+    assert 0.0 < near < 1.0 and near == pytest.approx(row["near_mover"], abs=1.5 / 400)
+    assert float(weights.min()) == 1.0 and float(weights.max()) <= 5.0

@@ -51,6 +51,25 @@ def test_smoke_run_writes_outputs(tiny: Path, tmp_path: Path) -> None:
     assert list((run / "tb").glob("events.out.tfevents.*"))  # TensorBoard scalars
 
 
+def test_obs_std_floor_is_the_least_scale_in_training_and_in_the_checkpoint(tmp_path: Path) -> None:
+    """PPOConfig.obs_std_floor: the standardisation never divides by less, in the run and wherever its checkpoint
+    is flown; the checkpoint keeps the raw statistics."""
+    from drone_nav.rl.loop import make_learner
+    from drone_nav.rl.policy import PolicyPilot
+
+    preset = tmp_path / "floor.toml"
+    preset.write_text(TINY.replace("[ppo]\n", "[ppo]\nobs_std_floor = 0.2\n"))
+    main(["--preset-file", str(preset), "--run-dir", str(tmp_path / "run"), "--no-progress"])
+    ck = load_checkpoint(tmp_path / "run" / "checkpoints" / "latest.pt")
+    std = ck["obs_stats"]["var"].sqrt().float()
+    assert float(std.min()) < 0.2 < float(std.max())  # some entries under the floor (40 steps barely move the goal)
+    pilot = PolicyPilot.from_state(ck)
+    torch.testing.assert_close(pilot.scale, std.clamp_min(0.2))
+    learner = make_learner(PPOConfig.from_dict(ck["config"]["ppo"]), 4)  # what the run standardised with
+    learner.stats.load_state_dict(ck["obs_stats"])
+    torch.testing.assert_close(learner.stats.loc_scale()[1], pilot.scale)
+
+
 @pytest.mark.parametrize("extra", ["noise_correlation = 0.0", "noise_correlation = 0.2", "anchor_coef = 5.0"])
 def test_resume_is_exact(tmp_path: Path, extra: str) -> None:
     """Stopped after one iteration and resumed, a run ends where an uninterrupted one does (with white and
@@ -240,7 +259,8 @@ def test_frames_after_solve_override_replaces_the_presets() -> None:
 
 
 @pytest.mark.parametrize(("field", "value"), [("frames_per_batch", 100), ("minibatch_size", 7), ("advantage", "td"),
-                                              ("gamma", 1.5), ("max_grad_norm", 0.0), ("hidden", ())])
+                                              ("gamma", 1.5), ("max_grad_norm", 0.0), ("hidden", ()),
+                                              ("obs_std_floor", 0.0)])
 def test_ppo_config_rejects_bad_values(field: str, value: object) -> None:
     with pytest.raises(ConfigError, match=field):
         PPOConfig.from_dict({"num_envs": 64, field: value} if field != "frames_per_batch" else {field: value})

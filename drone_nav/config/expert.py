@@ -226,6 +226,14 @@ class ImitationConfig:
     1 + dodge_weight * (1 - cos a) / 2 in the fit, a the angle between the expert's command and the goal
     direction (1 flying straight at the goal, 1 + dodge_weight braking or reversing). Most states are easy
     cruising; the few where the teacher dodges decide collisions (0: every label counts the same)."""
+    mover_weight: float = 0.0
+    """Extra weight of the labels taken near a moving cylinder: a sample counts
+    1 + mover_weight * max(0, 1 - gap / mover_gap) in the fit (times its ``dodge_weight`` factor), gap the
+    drone's footprint-to-surface distance to the nearest mover when the label was taken (1 beyond ``mover_gap``,
+    1 + mover_weight in contact). Close encounters with movers are a small share of the aggregate, and the
+    teacher's evasions there are what the student must copy (0: off)."""
+    mover_gap: float = 1.0
+    """Gap from a mover below which ``mover_weight`` starts to count, m."""
     final_fit_steps: int = 0
     """After the last round's fit, this many more gradient steps on all the labels gathered, with the learning
     rate annealed from ``lr`` to 0 (cosine): the rounds' constant rate leaves the student where its last
@@ -237,7 +245,8 @@ class ImitationConfig:
         base.in_range(self, "beta0", 0.0, 1.0)
         base.in_range(self, "beta_decay", 0.0, 1.0)
         base.positive(self, "lr", "ppo_std")
-        base.non_negative(self, "dodge_weight")
+        base.non_negative(self, "dodge_weight", "mover_weight")
+        base.positive(self, "mover_gap")
         if not (isinstance(self.final_fit_steps, int) and self.final_fit_steps >= 0):
             raise base.ConfigError(self, "final_fit_steps", f"needs an integer >= 0, got {self.final_fit_steps!r}")
         if self.critic_warmup < 0:

@@ -132,6 +132,11 @@ class PPOConfig:
     normalize_obs: bool = True
     """Standardise observations with running mean/std (updated after each iteration, frozen within one and
     stored in checkpoints)."""
+    obs_std_floor: float = 1e-3
+    """Least standard deviation the standardisation divides by, in observation units: an entry that barely
+    varied in the data the statistics came from (a tracked-mover slot training seldom filled, EnvConfig.obs_movers)
+    would otherwise read tens of standard deviations off when it does change. Applied wherever the statistics are
+    used (training, evaluation, export), from the checkpoint's config."""
     seed: int = 0
     """Seed of the networks' initialisation, action sampling and the training environments' start noise."""
     eval_every: int = 5
@@ -171,7 +176,7 @@ class PPOConfig:
                                    "(eval_every > 0)")
         if self.frames_after_solve and not self.eval_every:
             raise base.ConfigError(self, "frames_after_solve", "needs evaluations to find the solve (eval_every > 0)")
-        base.positive(self, "lr", "init_std")
+        base.positive(self, "lr", "init_std", "obs_std_floor")
         base.in_range(self, "clip_epsilon", 1e-6, 1.0)
         base.in_range(self, "gamma", 0.0, 1.0)
         base.in_range(self, "gae_lambda", 0.0, 1.0)

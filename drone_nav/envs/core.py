@@ -440,6 +440,21 @@ class NavCore:
         flat = np.ptp(f, axis=1, keepdims=True) < 1e-9
         return np.where(flat | (norm < 1e-9), 0.0, g / np.maximum(norm, 1e-9)).astype(np.float32)
 
+    def _mover_geometry(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Each drone's view of each mover slot: centre offsets (N, S, 2) m, centre distances (N, S) m and
+        footprint-to-surface gaps (N, S) m (unused slots included: mask them with ``_mover_r > 0``)."""
+        rel = self._movers[..., :2] - self.sim.pos[:, None, :2]
+        centre = np.hypot(rel[..., 0], rel[..., 1])
+        return rel, centre, centre - self._mover_r - self._footprint
+
+    def mover_gap(self) -> np.ndarray:
+        """(N,) m, each drone's horizontal gap from its footprint edge to the nearest moving cylinder's surface
+        (inf in a world without movers). Privileged (the expert's view, not an observation)."""
+        if not self._movers.shape[1]:
+            return np.full(self.nsim, np.inf)
+        _, _, gap = self._mover_geometry()
+        return np.where(self._mover_r > 0, gap, np.inf).min(axis=1)
+
     def tracked_movers(self) -> np.ndarray:
         """(N, 5 ``obs_movers``) float32, the ``obs_movers`` observation (see :class:`EnvConfig`): the moving
         cylinders whose centres are within ``ray_range``, nearest surface first, as (dx, dy) / ray_range,
@@ -449,9 +464,7 @@ class NavCore:
         out = np.zeros((self.nsim, k, 5), dtype=np.float32)
         out[..., 4] = 1.0
         if self._movers.shape[1]:
-            rel = self._movers[..., :2] - self.sim.pos[:, None, :2]  # (N, S, 2)
-            centre = np.hypot(rel[..., 0], rel[..., 1])
-            gap = centre - self._mover_r - self._footprint
+            rel, centre, gap = self._mover_geometry()
             seen = (self._mover_r > 0) & (centre <= rng)
             gap = np.where(seen, gap, np.inf)
             order = np.argsort(gap, axis=1, kind="stable")[:, :k]  # (N, min(k, S))

@@ -53,6 +53,12 @@ def dodge_weights(obs: torch.Tensor, act: torch.Tensor, dodge_weight: float) -> 
     return 1.0 + dodge_weight * (1.0 - cos.clamp(-1.0, 1.0)) / 2.0
 
 
+def mover_weights(gap: torch.Tensor, mover_weight: float, mover_gap: float) -> torch.Tensor:
+    """(M,) label weights 1 + mover_weight * max(0, 1 - gap / mover_gap), ``gap`` (M,) m the footprint-to-surface
+    distance to the nearest mover when each label was taken (inf: no mover)."""
+    return 1.0 + mover_weight * (1.0 - gap / mover_gap).clamp(0.0, 1.0)
+
+
 def _fit(net: torch.nn.Module, opt: torch.optim.Optimizer, x: torch.Tensor, y: torch.Tensor, w: torch.Tensor | None,
          steps: int, minibatch: int, gen: torch.Generator,
          schedule: torch.optim.lr_scheduler.LRScheduler | None = None) -> list[float]:
@@ -99,7 +105,8 @@ def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, i
     cap = min(icfg.max_samples, icfg.iterations * icfg.steps_per_iteration * n)
     buf_obs = torch.zeros((cap, d))  # standardised observations (the standardisation is fixed after round 0)
     buf_act = torch.zeros((cap, 2))
-    buf_w = torch.ones(cap)  # per-label weight (dodge_weight)
+    buf_w = torch.ones(cap)  # per-label weight (dodge_weight, mover_weight)
+    weighted = icfg.dodge_weight > 0 or icfg.mover_weight > 0
     size = head = 0
     loc, scale = torch.zeros(d), torch.ones(d)
     log = DaggerLog()
@@ -114,11 +121,13 @@ def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, i
         pilot = PolicyPilot(actor, loc, scale, env_cfg, ppo_cfg)
         outcomes: list[int] = []
         cylinders: list[int] = []  # of the ended episodes' worlds
-        rows_obs, rows_act = [], []
+        rows_obs, rows_act, rows_gap = [], [], []
         for _ in range(icfg.steps_per_iteration):
             label = expert(core, obs)
             rows_obs.append(obs.copy())
             rows_act.append(label)
+            if icfg.mover_weight > 0:
+                rows_gap.append(core.mover_gap())
             if beta >= 1.0:
                 action = label
             else:
@@ -139,8 +148,14 @@ def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, i
         m = len(new_obs)
         idx = (head + torch.arange(m)) % cap
         buf_obs[idx], buf_act[idx] = (new_obs - loc) / scale, new_act
-        if icfg.dodge_weight > 0:
-            buf_w[idx] = dodge_weights(new_obs, new_act, icfg.dodge_weight)
+        if weighted:
+            w = torch.ones(m)
+            if icfg.dodge_weight > 0:
+                w = w * dodge_weights(new_obs, new_act, icfg.dodge_weight)
+            if icfg.mover_weight > 0:
+                gap = torch.as_tensor(np.concatenate(rows_gap), dtype=torch.float32)
+                w = w * mover_weights(gap, icfg.mover_weight, icfg.mover_gap)
+            buf_w[idx] = w
         head = (head + m) % cap
         size = min(size + m, cap)
         t_collect = time.perf_counter() - t0
@@ -148,7 +163,7 @@ def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, i
         t1 = time.perf_counter()
         last = k == icfg.iterations - 1
         x_all, y_all = buf_obs[:size], buf_act[:size]
-        w_all = buf_w[:size] if icfg.dodge_weight > 0 else None
+        w_all = buf_w[:size] if weighted else None
         losses = _fit(net, opt, x_all, y_all, w_all, icfg.fit_steps, icfg.minibatch_size, gen)
         final_losses = []
         if last and icfg.final_fit_steps:
@@ -166,6 +181,8 @@ def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, i
             "flown_collision": float(np.mean(out == task.COLLISION)) if out.size else math.nan,
             "flown_cylinders": float(np.mean(cylinders)) if cylinders else math.nan,
             "collect_s": round(t_collect, 3), "fit_s": round(t_fit, 3)}
+        if icfg.mover_weight > 0:  # the round's share of labels that mover_weight weighs up
+            row["near_mover"] = float(np.mean(np.concatenate(rows_gap) < icfg.mover_gap))
         if eval_core is not None and (last or (icfg.eval_every and (k + 1) % icfg.eval_every == 0)):
             ev: EvalResult = evaluate(eval_core, PolicyPilot(actor, loc, scale, env_cfg, ppo_cfg),
                                       seed=ppo_cfg.eval_seed)

@@ -208,7 +208,7 @@ def make_learner(cfg: PPOConfig, obs_dim: int) -> Learner:
     advantage = ppo.make_advantage(cfg, critic)
     loss_fn = ppo.make_loss(cfg, actor, critic)
     return Learner(actor, critic, advantage, loss_fn, ppo.make_optimizer(cfg, loss_fn), ppo.make_buffer(cfg),
-                   ppo.RunningStats(obs_dim) if cfg.normalize_obs else None)
+                   ppo.RunningStats(obs_dim, std_floor=cfg.obs_std_floor) if cfg.normalize_obs else None)
 
 
 def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt: dict[str, Any] | None = None,

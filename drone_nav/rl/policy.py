@@ -80,7 +80,7 @@ class PolicyPilot:
         actor.load_state_dict(state["actor"])
         actor.eval()
         if ppo_cfg.normalize_obs and state.get("obs_stats"):
-            stats = RunningStats(d)
+            stats = RunningStats(d, std_floor=ppo_cfg.obs_std_floor)
             stats.load_state_dict(state["obs_stats"])
             loc, scale = stats.loc_scale()
         else:

@@ -40,7 +40,8 @@ def iteration_seed(seed: int, iteration: int, stream: int = 0) -> int:
 class RunningStats:
     """Running mean and variance of observations (D,), float64, merged batch by batch (Chan et al.)."""
 
-    def __init__(self, dim: int, eps: float = 1e-4) -> None:
+    def __init__(self, dim: int, eps: float = 1e-4, std_floor: float = 1e-3) -> None:
+        self.std_floor = std_floor  # the least scale loc_scale hands out (PPOConfig.obs_std_floor)
         self.count = torch.tensor(eps, dtype=torch.float64)
         self.mean = torch.zeros(dim, dtype=torch.float64)
         self.var = torch.ones(dim, dtype=torch.float64)
@@ -57,8 +58,8 @@ class RunningStats:
         self.count = tot
 
     def loc_scale(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """(loc, scale) float32 for ``ObservationNorm(standard_normal=True)``; scale >= 1e-3."""
-        return self.mean.float(), self.var.sqrt().clamp_min(1e-3).float()
+        """(loc, scale) float32 for ``ObservationNorm(standard_normal=True)``; scale >= ``std_floor``."""
+        return self.mean.float(), self.var.sqrt().clamp_min(self.std_floor).float()
 
     def state_dict(self) -> dict[str, torch.Tensor]:
         """Tensors only (loads under ``weights_only=True``)."""
