@@ -115,6 +115,9 @@ def test_range_history_shows_a_mover_coming_and_nothing_when_all_stands_still() 
     assert np.all(np.abs(o[:, 12:]) < 1e-3)  # hovering in a static world (the drone itself drifts < mm)
     with pytest.raises(ConfigError, match="ray_history"):
         EnvConfig(ray_history=2)  # the paper observation has no rays
+    for bad in (-1, 1.5, True):
+        with pytest.raises(ConfigError, match="ray_history"):
+            EnvConfig(obs_mode="ranger", ray_history=bad)
 
 
 def test_tracked_movers_observation_nearest_first_with_empty_and_far_slots() -> None:

@@ -248,8 +248,7 @@ class EnvConfig:
                                        f"{near}), got {self.spread_starts} and {self.spread_width}")
         base.positive_int(self, "max_episode_steps", "n_rays", "history_stride")
         base.one_of(self, "obs_mode", OBS_MODES)
-        if not (isinstance(self.ray_history, int) and self.ray_history >= 0):
-            raise base.ConfigError(self, "ray_history", f"needs an integer >= 0, got {self.ray_history!r}")
+        base.non_negative_int(self, "ray_history")
         if self.ray_history and self.obs_mode != "ranger":
             raise base.ConfigError(self, "ray_history", "needs obs_mode 'ranger' (the paper observation has no rays)")
         base.non_negative_int(self, "obs_movers")
