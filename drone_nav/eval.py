@@ -259,6 +259,12 @@ def _worlds(args: EvalArgs, fallback: Any) -> list[Any]:
     return [with_movers(fallback, 0)]
 
 
+def suite_worlds(suite: str, moving: int = 0, moving_speed: float = 1.0, seed: int = 0) -> list[Any]:
+    """The worlds ``python -m drone_nav.eval --suite SUITE --moving M --moving-speed V --seed S`` flies, with the
+    same mover layouts (for scripts that fly a suite their own way). Raises UsageError as the CLI does."""
+    return _worlds(EvalArgs(suite=suite, moving=moving, moving_speed=moving_speed, seed=seed), None)
+
+
 def _check_starts(worlds: list[Any], noise: float, footprint: float) -> None:
     """Every perturbed start (start +- ``noise`` m in x and y) lies in the arena with the drone's footprint
     inside it, and outside every cylinder. Raises UsageError naming ``--start-noise``."""

@@ -1,0 +1,77 @@
+"""eval/imitation_gap.py: the student's command error against its teacher along its own flights, by mover gap."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import tiny_preset
+
+from drone_nav.config.preset import imitation_configs
+from drone_nav.expert import ExpertPilot
+from drone_nav.rl.checkpoint import load_checkpoint
+from drone_nav.world import World
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _gap():
+    spec = importlib.util.spec_from_file_location("imitation_gap", ROOT / "eval" / "imitation_gap.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+class _Hover:
+    def reset(self, core: object, ids: np.ndarray) -> None:
+        pass
+
+    def __call__(self, core: object, obs: np.ndarray) -> np.ndarray:
+        return np.zeros((len(obs), 2))
+
+
+@pytest.fixture(scope="module")
+def student(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    from drone_nav.train import main
+
+    d = tmp_path_factory.mktemp("gap")
+    preset = d / "dagger.toml"
+    preset.write_text(tiny_preset(total_frames=0).replace("[env]\n", "[env]\nobs_mode = \"ranger\"\nn_rays = 8\n")
+                      .replace("max_episode_steps = 40", "max_episode_steps = 300")
+                      + "[imitation]\niterations = 1\nsteps_per_iteration = 40\nfit_steps = 5\n"
+                      "[imitation.expert]\nlaw = \"trace\"\nspeed = 5.0\n")
+    main(["--preset-file", str(preset), "--run-dir", str(d / "run"), "--no-progress"])
+    return load_checkpoint(d / "run" / "checkpoints" / "dagger.pt")
+
+
+def _world(movers: list[tuple[float, ...]]) -> World:
+    return World(name="gap", bounds=np.array([-5.0, -5.0, 15.0, 15.0]), start=np.array([0.0, 0.0, 1.0]),
+                 goal=np.array([6.0, 6.0, 1.0]), goal_radius=0.5, cylinders=np.array([[3.0, 2.0, 0.4, 3.0]]),
+                 movers=np.array(movers, dtype=float).reshape(-1, 6))
+
+
+def test_bands_outcomes_and_the_teacher_as_its_own_student(student: dict) -> None:
+    gap = _gap()
+    crossing = _world([(2.0, 2.0, 0.4, 3.0, -1.0, 1.0), (4.0, 4.0, 0.4, 3.0, -1.5, -1.5)])
+    r = gap.imitation_gap(student, [crossing], 3, 0)
+    assert r["episodes"] == 3 and sum(r["outcomes"].values()) == 3
+    assert sum(b["share"] for b in r["bands"]) == pytest.approx(1.0)
+    assert sum(b["steps"] for b in r["bands"][:-1]) > 0  # the movers came within 2 m
+    same = gap.imitation_gap(student, [crossing], 3, 0, student=ExpertPilot(imitation_configs(
+        student["config"]["imitation"])[1]))
+    assert all(b["rms_command_error_mps"] in (None, 0.0) for b in same["bands"])  # the teacher against itself
+    assert same["outcomes"]["arrived"] == 3, same["outcomes"]
+    # a hovering "student" errs by the teacher's whole command (m/s), in the far band of a world without movers
+    still = gap.imitation_gap(student, [_world([])], 2, 0, student=_Hover())
+    assert [b["steps"] for b in still["bands"][:-1]] == [0, 0, 0, 0]
+    assert still["outcomes"]["timeout"] == 2
+    assert 2.0 < still["bands"][-1]["rms_command_error_mps"] <= 5.0 * np.sqrt(2) + 1e-9  # the teacher's 5 m/s
+
+
+def test_a_checkpoint_without_a_teacher_is_refused(student: dict) -> None:
+    gap = _gap()
+    bare = {**student, "config": {**student["config"], "imitation": None}}
+    with pytest.raises(ValueError, match="imitation"):
+        gap.imitation_gap(bare, [_world([])], 1, 0)
