@@ -25,11 +25,17 @@ def _gap():
 
 
 class _Hover:
+    command = (0.0, 0.0)
+
     def reset(self, core: object, ids: np.ndarray) -> None:
         pass
 
     def __call__(self, core: object, obs: np.ndarray) -> np.ndarray:
-        return np.zeros((len(obs), 2))
+        return np.tile(self.command, (len(obs), 1))
+
+
+class _East(_Hover):
+    command = (0.5, 0.0)
 
 
 @pytest.fixture(scope="module")
@@ -68,6 +74,15 @@ def test_bands_outcomes_and_the_teacher_as_its_own_student(student: dict) -> Non
     assert [b["steps"] for b in still["bands"][:-1]] == [0, 0, 0, 0]
     assert still["outcomes"]["timeout"] == 2
     assert 2.0 < still["bands"][-1]["rms_command_error_mps"] <= 5.0 * np.sqrt(2) + 1e-9  # the teacher's 5 m/s
+
+
+def test_collisions_are_told_apart_by_what_the_drone_ran_into(student: dict) -> None:
+    gap = _gap()
+    head_on = _world([(4.0, 0.0, 0.4, 3.0, -3.0, 0.0)])  # a mover flying at the hovering drone
+    assert gap.imitation_gap(student, [head_on], 2, 0, student=_Hover())["outcomes"]["collided_mover"] == 2
+    post = _world([(8.0, 12.0, 0.4, 3.0, 0.5, 0.0)]).replace(cylinders=np.array([[2.5, 0.0, 0.4, 3.0]]))
+    out = gap.imitation_gap(student, [post], 2, 0, student=_East())["outcomes"]  # east into the post at (2.5, 0)
+    assert out["collided_static"] == 2 and out["collided_mover"] == 0
 
 
 def test_a_checkpoint_without_a_teacher_is_refused(student: dict) -> None:
