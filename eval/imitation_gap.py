@@ -62,8 +62,10 @@ def imitation_gap(state: dict[str, Any], worlds: list[Any], episodes: int, seed:
             np.add.at(sq, band[live], err[live])
             np.add.at(steps, band[live], 1)
             obs, _, _, code = core.step(np.where(live[:, None], act, 0.0))
-            mover_nearest = core.mover_gap() <= core.clearance() + 1e-9
-            for i in np.flatnonzero(live & (code != task.RUNNING)):
+            ended = np.flatnonzero(live & (code != task.RUNNING))
+            if ended.size:
+                mover_nearest = core.mover_gap() <= core.clearance() + 1e-9
+            for i in ended:
                 live[i] = False
                 c = int(code[i])
                 key = {task.ARRIVED: "arrived", task.OUT_OF_BOUNDS: "out_of_bounds", task.TIMEOUT: "timeout"}.get(

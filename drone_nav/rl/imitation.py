@@ -142,6 +142,7 @@ def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, i
                 expert.reset(core, ended)
         new_obs = torch.as_tensor(np.concatenate(rows_obs), dtype=torch.float32)
         new_act = torch.as_tensor(np.concatenate(rows_act), dtype=torch.float32)
+        gaps = np.concatenate(rows_gap) if rows_gap else None  # (M,) m, with mover_weight
         if k == 0 and stats is not None:  # standardisation from the expert's own flights, then fixed
             stats.update(new_obs.double())
             loc, scale = stats.loc_scale()
@@ -152,9 +153,8 @@ def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, i
             w = torch.ones(m)
             if icfg.dodge_weight > 0:
                 w = w * dodge_weights(new_obs, new_act, icfg.dodge_weight)
-            if icfg.mover_weight > 0:
-                gap = torch.as_tensor(np.concatenate(rows_gap), dtype=torch.float32)
-                w = w * mover_weights(gap, icfg.mover_weight, icfg.mover_gap)
+            if gaps is not None:
+                w = w * mover_weights(torch.as_tensor(gaps, dtype=torch.float32), icfg.mover_weight, icfg.mover_gap)
             buf_w[idx] = w
         head = (head + m) % cap
         size = min(size + m, cap)
@@ -181,8 +181,8 @@ def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, i
             "flown_collision": float(np.mean(out == task.COLLISION)) if out.size else math.nan,
             "flown_cylinders": float(np.mean(cylinders)) if cylinders else math.nan,
             "collect_s": round(t_collect, 3), "fit_s": round(t_fit, 3)}
-        if icfg.mover_weight > 0:  # the round's share of labels that mover_weight weighs up
-            row["near_mover"] = float(np.mean(np.concatenate(rows_gap) < icfg.mover_gap))
+        if gaps is not None:  # the round's share of labels that mover_weight weighs up
+            row["near_mover"] = float(np.mean(gaps < icfg.mover_gap))
         if eval_core is not None and (last or (icfg.eval_every and (k + 1) % icfg.eval_every == 0)):
             ev: EvalResult = evaluate(eval_core, PolicyPilot(actor, loc, scale, env_cfg, ppo_cfg),
                                       seed=ppo_cfg.eval_seed)
