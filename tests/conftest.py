@@ -9,8 +9,11 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 if os.environ["MUJOCO_GL"] in ("egl", "osmesa"):  # PyOpenGL must use the same platform (glfw: leave unset)
     os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
+import importlib.util
 import tempfile
 from collections.abc import Callable, Iterator
+from pathlib import Path
+from types import ModuleType
 
 import pytest
 
@@ -38,6 +41,16 @@ def restore_native() -> Iterator[None]:
     from drone_nav.control import native
 
     native.install()
+
+
+def eval_script(name: str) -> ModuleType:
+    """``eval/<name>.py`` (a script, not a package module) loaded as a module."""
+    path = Path(__file__).resolve().parents[1] / "eval" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    assert spec is not None and spec.loader is not None, path
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
 def tiny_preset(epochs: int = 2, total_frames: int = 320, eval_episodes: int = 4) -> str:

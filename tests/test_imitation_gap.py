@@ -2,26 +2,18 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
-from conftest import tiny_preset
+from conftest import eval_script, tiny_preset
 
 from drone_nav.config.preset import imitation_configs
 from drone_nav.expert import ExpertPilot
 from drone_nav.rl.checkpoint import load_checkpoint
 from drone_nav.world import World
 
-ROOT = Path(__file__).resolve().parents[1]
-
 
 def _gap():
-    spec = importlib.util.spec_from_file_location("imitation_gap", ROOT / "eval" / "imitation_gap.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return eval_script("imitation_gap")
 
 
 class _Hover:

@@ -3,17 +3,13 @@
 from __future__ import annotations
 
 import csv
-import importlib.util
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from conftest import eval_script
 
 
 def _sweep():
-    spec = importlib.util.spec_from_file_location("specialist_sweep", ROOT / "eval" / "specialist_sweep.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return eval_script("specialist_sweep")
 
 
 def _metrics(path: Path, rows: list[tuple[int, float, str]]) -> Path:
