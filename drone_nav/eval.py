@@ -183,10 +183,10 @@ def _parse(argv: Sequence[str] | None) -> EvalArgs:
         raise UsageError("--video-size", f"W and H must be >= 1 pixel, got {' '.join(map(str, args.video_size))}")
     if sum(x is not None for x in (args.layout, args.style, args.suite)) > 1:
         raise UsageError("--layout", "give at most one of --layout, --style, --suite")
-    from drone_nav.config.world import WORLD_STYLES
+    from drone_nav.config.world import ALL_STYLES
 
-    if args.style is not None and args.style not in WORLD_STYLES:
-        raise UsageError("--style", f"unknown style {args.style!r} (one of {', '.join(WORLD_STYLES)})")
+    if args.style is not None and args.style not in ALL_STYLES:
+        raise UsageError("--style", f"unknown style {args.style!r} (one of {', '.join(ALL_STYLES)})")
     for flag in ("json", "plot", "video"):
         if getattr(args, flag) is not None:
             check_output_file(f"--{flag}", getattr(args, flag))
@@ -195,18 +195,18 @@ def _parse(argv: Sequence[str] | None) -> EvalArgs:
 
 def _suite_items(text: str) -> list[tuple[str, int]]:
     """``style:seed`` pairs of ``--suite`` (seed default 0). Raises UsageError naming ``--suite``."""
-    from drone_nav.config.world import WORLD_STYLES
+    from drone_nav.config.world import ALL_STYLES
     from drone_nav.usage import UsageError
 
     out = []
     for item in text.split(","):
         style, _, seed = item.strip().partition(":")
-        if style not in WORLD_STYLES:
+        if style not in ALL_STYLES:
             looks_like_path = "/" in text or os.sep in text or Path(text).suffix or Path(text).exists()
             if looks_like_path:
                 what = "is not a directory" if Path(text).exists() else "no such directory"
                 raise UsageError("--suite", f"{text}: {what} (give a directory of world files, or style:seed pairs)")
-            raise UsageError("--suite", f"{item.strip()!r}: unknown style {style!r} (one of {', '.join(WORLD_STYLES)}; "
+            raise UsageError("--suite", f"{item.strip()!r}: unknown style {style!r} (one of {', '.join(ALL_STYLES)}; "
                              "or give a directory of world files)")
         try:
             out.append((style, int(seed or 0)))

@@ -23,7 +23,7 @@ import tyro
 from drone_nav.config import AirframeConfig, ConfigError, DroneConfig
 from drone_nav.config.ppo import PPOConfig
 from drone_nav.config.preset import load_preset
-from drone_nav.config.world import WORLD_STYLES
+from drone_nav.config.world import ALL_STYLES
 from drone_nav.envs.sources import MixedWorlds, world_source
 from drone_nav.rl import routecheck
 from drone_nav.rl.checkpoint import CheckpointError, load_checkpoint
@@ -123,8 +123,8 @@ def check_args(args: TrainArgs) -> None:
         raise UsageError("--target-success", f"is a success fraction in (0, 1] (e.g. 0.95), got {args.target_success}")
     if args.world_style is not None and args.world_file is not None:
         raise UsageError("--world-style", "give either --world-style or --world-file, not both")
-    if args.world_style is not None and args.world_style not in WORLD_STYLES:
-        raise UsageError("--world-style", f"unknown style {args.world_style!r} (one of {', '.join(WORLD_STYLES)})")
+    if args.world_style is not None and args.world_style not in ALL_STYLES:
+        raise UsageError("--world-style", f"unknown style {args.world_style!r} (one of {', '.join(ALL_STYLES)})")
     if args.resume is not None:
         default = TrainArgs()
         given = [_flag(k) for k in RESUME_FIXED if getattr(args, k) != getattr(default, k)]

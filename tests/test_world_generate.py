@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from scipy import ndimage
+from scipy.sparse.csgraph import connected_components
 
 from drone_nav.config.base import ConfigError
 from drone_nav.config.world import WorldConfig
@@ -83,6 +84,41 @@ def test_generated_structures_block_the_straight_line() -> None:
         w = generate(WorldConfig(style=style), np.random.default_rng(0))
         length = path_length_lower_bound(w)
         assert length is not None and length > 1.02 * np.hypot(10, 10)
+
+
+def _closed_runs(cyl: np.ndarray, gap: float) -> list[int]:
+    """Sizes of the groups of cylinders chained by surface gaps below ``gap`` (m), largest first."""
+    d = np.linalg.norm(cyl[:, None, :2] - cyl[None, :, :2], axis=-1) - cyl[:, None, 2] - cyl[None, :, 2]
+    _, labels = connected_components(d < gap, directed=False)
+    return sorted(np.bincount(labels).tolist(), reverse=True)
+
+
+def test_structures_style_builds_closed_walls_and_loose_posts() -> None:
+    """Each 'structures' world holds chains of cylinders too close for the footprint to pass (walls, bends, arcs)
+    and loose posts min_spacing clear of everything; the structures lie at many headings, and they lengthen
+    the way in most worlds."""
+    cfg = WorldConfig(style="structures", count=34)
+    footprint = 2.0 * cfg.drone_radius
+    headings, longer = [], 0
+    for seed in range(12):
+        w = generate(cfg, np.random.default_rng(seed))
+        assert w.n_cylinders == cfg.count
+        cyl = w.cylinders
+        runs = _closed_runs(cyl, footprint)
+        assert runs[0] >= 6, runs  # at least one closed structure of 6+ cylinders
+        assert sum(r for r in runs if r >= 3) >= 0.5 * cfg.count  # most of the count is in structures
+        d = np.linalg.norm(cyl[:, None, :2] - cyl[None, :, :2], axis=-1) - 2 * cfg.radius
+        np.fill_diagonal(d, np.inf)
+        loose = d.min(axis=1) >= cfg.min_spacing - 1e-9
+        assert loose.sum() <= 0.45 * cfg.count  # posts (<= 35 %) and the odd fragment a gate left
+        chained = ~loose
+        pts = cyl[chained, :2]
+        _, _, vt = np.linalg.svd(pts - pts.mean(axis=0))
+        headings.append(np.degrees(np.arctan2(vt[0, 1], vt[0, 0])) % 180.0)
+        length = path_length_lower_bound(w)
+        longer += length is not None and length > 1.02 * np.hypot(10, 10)
+    assert np.ptp(headings) > 60.0  # not one orientation
+    assert longer >= 6
 
 
 def test_impossible_config_raises_with_message() -> None:

@@ -21,6 +21,11 @@ from drone_nav.config.base import (
 
 #: Obstacle layout styles, in the order of the paper's Figure 2 panels (1)-(6).
 WORLD_STYLES: tuple[str, ...] = ("random", "corridor", "gaps", "lattice", "cluster", "two_clusters")
+#: Styles beyond the paper's figure (not in the default mix of :data:`WORLD_STYLES`): ``structures``, closed
+#: walls with gates, L-shaped bends and arcs (bays, rings) at random places and angles, among random posts.
+EXTRA_STYLES: tuple[str, ...] = ("structures",)
+#: Every style the generator knows.
+ALL_STYLES: tuple[str, ...] = WORLD_STYLES + EXTRA_STYLES
 
 
 @dataclass(frozen=True)
@@ -28,7 +33,8 @@ class WorldConfig:
     """How to generate one world (see ``drone_nav.world.generate``). Frozen; validated on creation."""
 
     style: str = "random"
-    """Layout style, one of :data:`WORLD_STYLES` (Figure 2: (1) random ... (6) two clusters)."""
+    """Layout style, one of :data:`ALL_STYLES`: the paper's Figure 2 (:data:`WORLD_STYLES`, (1) random ... (6) two
+    clusters) or ``structures`` (walls, bends, arcs; see ``drone_nav.world.generate``)."""
     count: int = 34
     """Number of cylinders (-); 34 matches the paper's density on 14 m x 14 m. Some styles place
     approximately this many (see docs/worlds.md)."""
@@ -37,14 +43,16 @@ class WorldConfig:
     height: float = 3.0
     """Cylinder height (m), floor to top."""
     min_spacing: float = 0.6
-    """Smallest surface-to-surface gap between cylinders in the "random" style (m)."""
+    """Smallest surface-to-surface gap between cylinders in the "random" style, and of the "structures" style's
+    loose posts to everything (m)."""
     cluster_radius: float = 2.5
     """Target radius of a dense cluster, "cluster" style (m); each of the two clusters of
     "two_clusters" covers half that area."""
     corridor_width: float = 1.6
     """Free width between the two walls of the "corridor" style (m)."""
     gap_width: float = 1.2
-    """Free width of each gap in a "gaps" wall and between the "two_clusters" clusters (m)."""
+    """Free width of each gap in a "gaps" wall and between the "two_clusters" clusters (m); the "structures"
+    style's gates are 1 to 1.5 times it."""
     lattice_jitter: float = 0.0
     """Largest uniform xy perturbation of each "lattice" cylinder (m); 0 gives a neat grid."""
     bounds: tuple[float, float, float, float] = (-2.0, -2.0, 14.0, 14.0)
@@ -73,7 +81,7 @@ class WorldConfig:
     """Speed of the moving cylinders, m/s (heading uniform at random)."""
 
     def __post_init__(self) -> None:
-        one_of(self, "style", WORLD_STYLES)
+        one_of(self, "style", ALL_STYLES)
         if not isinstance(self.count, int) or isinstance(self.count, bool) or self.count < 0:
             raise ConfigError(self, "count", f"must be an integer >= 0, got {self.count!r}")
         positive(self, "radius", "height", "cluster_radius", "corridor_width", "gap_width")

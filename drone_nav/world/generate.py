@@ -24,6 +24,17 @@ Styles (u = unit vector start -> goal in xy, v = u rotated +90 degrees):
   must fly around it. The disc grows if ``count`` cylinders cannot fit without overlap.
 - ``two_clusters`` (6): two such clusters, each half the area, on either side of the start-goal
   line with a free gap of ``gap_width`` to 1.5 ``gap_width`` between them.
+
+Beyond the figure (not in the default mix, :data:`drone_nav.config.world.EXTRA_STYLES`):
+
+- ``structures``: closed structures of cylinders whose surfaces are 0-0.9 ``drone_radius`` apart (too
+  narrow to pass) -- straight walls 3-12 m long at up to 60 degrees from across the way, L-shaped bends
+  (legs 2.5-7 m, any heading), arcs of radius 1.2-3 m spanning 140-300 degrees opening any way (dead-end
+  bays, rings; one round the goal when its centre falls there) -- with 0-2 gates of 1-1.5 ``gap_width``
+  (arcs 0-1), centred along and 3.5 m either side of the start-goal line, up to 12 of them, until 65-100 %
+  of ``count`` is used; the rest are loose posts ``min_spacing`` clear of everything. At most ``count``
+  (a structure cut short where the count runs out, cylinders outside the region, in a clearance disc or
+  on another structure dropped).
 """
 
 from __future__ import annotations
@@ -35,12 +46,12 @@ from collections.abc import Callable
 
 import numpy as np
 
-from drone_nav.config.world import WORLD_STYLES, WorldConfig
+from drone_nav.config.world import ALL_STYLES, WorldConfig
 from drone_nav.world.layout import World, WorldError
 from drone_nav.world.solvable import is_solvable
 
-STYLES: tuple[str, ...] = WORLD_STYLES
-"""The generator's styles, in Figure-2 order."""
+STYLES: tuple[str, ...] = ALL_STYLES
+"""The generator's styles: Figure-2 order, then those beyond the figure."""
 
 _HEX_DENSITY = math.pi / (2.0 * math.sqrt(3.0))  # densest packing of equal discs, ~0.9069
 
@@ -83,12 +94,24 @@ def _rotation(theta: float) -> np.ndarray:
 
 
 def _random(cfg: WorldConfig, rng: np.random.Generator) -> np.ndarray:
-    """Sequential rejection sampling in batches (vectorised against the accepted set)."""
+    """Exactly ``cfg.count`` centres (see :func:`_scatter`)."""
+    pts = _scatter(cfg, rng, cfg.count, np.zeros((0, 2)))
+    if len(pts) < cfg.count:
+        raise _RejectError(f"could not place {cfg.count} cylinders of radius {cfg.radius} with spacing "
+                           f"{cfg.min_spacing} in region {cfg.obstacle_region} (placed {len(pts)})")
+    return pts
+
+
+def _scatter(cfg: WorldConfig, rng: np.random.Generator, n: int, fixed: np.ndarray) -> np.ndarray:
+    """Up to ``n`` new centres, uniform in the region, surfaces ``min_spacing`` apart from each other and from
+    the ``fixed`` (K, 2) ones and clear of start and goal: sequential rejection sampling in batches
+    (vectorised against the accepted set); fewer when the draw budget runs out."""
     x0, y0, x1, y1 = cfg.obstacle_region
     min_d = 2.0 * cfg.radius + cfg.min_spacing
-    pts = np.zeros((0, 2))
-    batch, drawn, budget = 256, 0, 40 * cfg.count + 2000
-    while len(pts) < cfg.count and drawn < budget:
+    pts = np.asarray(fixed, dtype=np.float64).reshape(-1, 2)
+    want = len(pts) + n
+    batch, drawn, budget = 256, 0, 40 * n + 2000
+    while len(pts) < want and drawn < budget:
         cand = rng.uniform((x0, y0), (x1, y1), size=(batch, 2))
         drawn += batch
         cand = cand[_allowed(cfg, cand)]
@@ -100,14 +123,11 @@ def _random(cfg: WorldConfig, rng: np.random.Generator) -> np.ndarray:
         for cx, cy in cand.tolist():
             if all((cx - ax) ** 2 + (cy - ay) ** 2 >= d2 for ax, ay in new):
                 new.append((cx, cy))
-                if len(pts) + len(new) == cfg.count:
+                if len(pts) + len(new) == want:
                     break
         if new:
             pts = np.concatenate([pts, np.asarray(new)])
-    if len(pts) < cfg.count:
-        raise _RejectError(f"could not place {cfg.count} cylinders of radius {cfg.radius} with spacing "
-                      f"{cfg.min_spacing} in region {cfg.obstacle_region} (placed {len(pts)})")
-    return pts
+    return pts[len(fixed):]
 
 
 def _offset_polyline(route: np.ndarray, offset: float) -> np.ndarray:
@@ -246,6 +266,65 @@ def _two_clusters(cfg: WorldConfig, rng: np.random.Generator) -> np.ndarray:
     return _require_allowed(cfg, np.concatenate(parts), f"pair of clusters of {cfg.count} cylinders")
 
 
+def _run(points: np.ndarray, pitch: float) -> tuple[np.ndarray, np.ndarray]:
+    """Centres every ``pitch`` m along the (P, 2) polyline ``points`` and their arc length from its start (m)."""
+    seg = np.diff(points, axis=0)
+    lengths = np.linalg.norm(seg, axis=1)
+    total = float(lengths.sum())
+    at = np.arange(0.0, total + 1e-9, pitch)
+    cum = np.concatenate([[0.0], np.cumsum(lengths)])
+    k = np.clip(np.searchsorted(cum, at, side="right") - 1, 0, len(seg) - 1)
+    frac = (at - cum[k]) / np.maximum(lengths[k], 1e-12)
+    return points[k] + frac[:, None] * seg[k], at
+
+
+def _structure(cfg: WorldConfig, rng: np.random.Generator, pitch: float) -> np.ndarray:
+    """One closed structure (wall, bend or arc) with its gates cut, centred near the start-goal line."""
+    s, _, u, v, dist = _axes(cfg)
+    centre = s + rng.uniform(0.15, 1.05) * dist * u + rng.uniform(-3.5, 3.5) * v
+    kind = int(rng.integers(3))
+    if kind == 0:  # a straight wall, mostly across the way
+        half = 0.5 * rng.uniform(3.0, 12.0) * (_rotation(rng.uniform(-math.pi / 3, math.pi / 3)) @ v)
+        line = np.stack([centre - half, centre + half])
+        n_gates = int(rng.integers(3))
+    elif kind == 1:  # an L-shaped bend, corner at the centre
+        a = rng.uniform(-math.pi, math.pi)
+        d1 = np.array([math.cos(a), math.sin(a)])
+        d2 = _rotation(math.copysign(math.pi / 2, rng.uniform(-1.0, 1.0))) @ d1
+        line = np.stack([centre + rng.uniform(2.5, 7.0) * d1, centre, centre + rng.uniform(2.5, 7.0) * d2])
+        n_gates = int(rng.integers(3))
+    else:  # an arc: a bay or a ring, opening any way
+        r = rng.uniform(1.2, 3.0)
+        span = math.radians(rng.uniform(140.0, 300.0))
+        mid = rng.uniform(-math.pi, math.pi)
+        t = np.linspace(mid - span / 2, mid + span / 2, max(3, int(span * r / (0.25 * pitch))))
+        line = centre + r * np.stack([np.cos(t), np.sin(t)], axis=1)
+        n_gates = int(rng.integers(2))
+    xy, at = _run(line, pitch)
+    for _ in range(n_gates):
+        width = cfg.gap_width * rng.uniform(1.0, 1.5)  # free width between the surfaces beside the gate
+        keep = np.abs(at - rng.uniform(0.0, float(at[-1]) if len(at) else 0.0)) >= 0.5 * width + cfg.radius
+        xy, at = xy[keep], at[keep]
+    return xy
+
+
+def _structures(cfg: WorldConfig, rng: np.random.Generator) -> np.ndarray:
+    pitch = 2.0 * cfg.radius + rng.uniform(0.0, 0.9) * cfg.drone_radius  # surface gap < footprint: closed
+    budget = cfg.count - round(rng.uniform(0.0, 0.35) * cfg.count)  # the rest: loose posts
+    pts = np.zeros((0, 2))
+    for _ in range(12):
+        if budget - len(pts) < 3:
+            break
+        xy = _structure(cfg, rng, pitch)
+        xy = xy[_allowed(cfg, xy)]
+        if len(pts) and len(xy):  # nothing on another structure
+            xy = xy[np.linalg.norm(xy[:, None, :] - pts[None, :, :], axis=-1).min(axis=1) >= pitch]
+        pts = np.concatenate([pts, xy[: budget - len(pts)]])
+    if not len(pts):
+        raise _RejectError(f"no structure fits in region {cfg.obstacle_region} clear of start and goal")
+    return np.concatenate([pts, _scatter(cfg, rng, cfg.count - len(pts), pts)])
+
+
 _STYLE_FNS: dict[str, Callable[[WorldConfig, np.random.Generator], np.ndarray]] = {
     "random": _random,
     "corridor": _corridor,
@@ -253,6 +332,7 @@ _STYLE_FNS: dict[str, Callable[[WorldConfig, np.random.Generator], np.ndarray]] 
     "lattice": _lattice,
     "cluster": _cluster,
     "two_clusters": _two_clusters,
+    "structures": _structures,
 }
 assert tuple(_STYLE_FNS) == STYLES
 
