@@ -86,17 +86,17 @@ def test_generated_structures_block_the_straight_line() -> None:
         assert length is not None and length > 1.02 * np.hypot(10, 10)
 
 
-def _closed_runs(cyl: np.ndarray, gap: float) -> list[int]:
-    """Sizes of the groups of cylinders chained by surface gaps below ``gap`` (m), largest first."""
+def _closed_runs(cyl: np.ndarray, gap: float) -> list[np.ndarray]:
+    """Index arrays of the groups of cylinders chained by surface gaps below ``gap`` (m), largest first."""
     d = np.linalg.norm(cyl[:, None, :2] - cyl[None, :, :2], axis=-1) - cyl[:, None, 2] - cyl[None, :, 2]
     _, labels = connected_components(d < gap, directed=False)
-    return sorted(np.bincount(labels).tolist(), reverse=True)
+    return sorted((np.flatnonzero(labels == k) for k in np.unique(labels)), key=len, reverse=True)
 
 
 def test_structures_style_builds_closed_walls_and_loose_posts() -> None:
     """Each 'structures' world holds chains of cylinders too close for the footprint to pass (walls, bends, arcs)
-    and loose posts min_spacing clear of everything; the structures lie at many headings, and they lengthen
-    the way in most worlds."""
+    and loose posts min_spacing clear of everything; straight walls lie at many headings within 60 degrees
+    of across the way, and the structures lengthen the way in most worlds."""
     cfg = WorldConfig(style="structures", count=34)
     footprint = 2.0 * cfg.drone_radius
     headings, longer = [], 0
@@ -105,19 +105,24 @@ def test_structures_style_builds_closed_walls_and_loose_posts() -> None:
         assert w.n_cylinders == cfg.count
         cyl = w.cylinders
         runs = _closed_runs(cyl, footprint)
-        assert runs[0] >= 6, runs  # at least one closed structure of 6+ cylinders
-        assert sum(r for r in runs if r >= 3) >= 0.5 * cfg.count  # most of the count is in structures
+        assert len(runs[0]) >= 6, [len(r) for r in runs]  # at least one closed structure of 6+ cylinders
+        assert sum(len(r) for r in runs if len(r) >= 3) >= 0.5 * cfg.count  # most of the count is in structures
         d = np.linalg.norm(cyl[:, None, :2] - cyl[None, :, :2], axis=-1) - 2 * cfg.radius
         np.fill_diagonal(d, np.inf)
+        assert d.min() >= -1e-9  # no overlaps (an arc's chords, a bend's corner)
         loose = d.min(axis=1) >= cfg.min_spacing - 1e-9
         assert loose.sum() <= 0.45 * cfg.count  # posts (<= 35 %) and the odd fragment a gate left
-        chained = ~loose
-        pts = cyl[chained, :2]
-        _, _, vt = np.linalg.svd(pts - pts.mean(axis=0))
-        headings.append(np.degrees(np.arctan2(vt[0, 1], vt[0, 0])) % 180.0)
+        for run in runs:  # straight walls: their heading from across the start-goal line (degrees)
+            pts = cyl[run, :2]
+            if len(run) >= 5:
+                _, sv, vt = np.linalg.svd(pts - pts.mean(axis=0))
+                if sv[1] < 0.05 * sv[0]:
+                    across = np.degrees(np.arctan2(vt[0, 1], vt[0, 0])) - 135.0  # v = (-1, 1) / sqrt(2)
+                    headings.append((across + 90.0) % 180.0 - 90.0)
         length = path_length_lower_bound(w)
         longer += length is not None and length > 1.02 * np.hypot(10, 10)
-    assert np.ptp(headings) > 60.0  # not one orientation
+    assert len(headings) >= 5 and np.ptp(headings) > 40.0  # walls at many headings, not one
+    assert np.max(np.abs(headings)) <= 60.0 + 3.0
     assert longer >= 6
 
 

@@ -278,6 +278,15 @@ def _run(points: np.ndarray, pitch: float) -> tuple[np.ndarray, np.ndarray]:
     return points[k] + frac[:, None] * seg[k], at
 
 
+def _spaced(xy: np.ndarray, min_d: float) -> np.ndarray:
+    """(N,) bool: greedily, in order, each point kept if ``min_d`` m (centre to centre) from every kept one (a bend's
+    corner comes closer than its arc length)."""
+    keep = np.zeros(len(xy), dtype=bool)
+    for i in range(len(xy)):
+        keep[i] = not keep[:i].any() or bool(np.min(np.linalg.norm(xy[:i][keep[:i]] - xy[i], axis=1)) >= min_d)
+    return keep
+
+
 def _structure(cfg: WorldConfig, rng: np.random.Generator, pitch: float) -> np.ndarray:
     """One closed structure (wall, bend or arc) with its gates cut, centred near the start-goal line."""
     s, _, u, v, dist = _axes(cfg)
@@ -297,10 +306,14 @@ def _structure(cfg: WorldConfig, rng: np.random.Generator, pitch: float) -> np.n
         r = rng.uniform(1.2, 3.0)
         span = math.radians(rng.uniform(140.0, 300.0))
         mid = rng.uniform(-math.pi, math.pi)
-        t = np.linspace(mid - span / 2, mid + span / 2, max(3, int(span * r / (0.25 * pitch))))
-        line = centre + r * np.stack([np.cos(t), np.sin(t)], axis=1)
+        step = 2.0 * math.asin(min(1.0, 0.5 * pitch / r))  # angle whose chord is the pitch
+        t = mid - span / 2 + np.arange(0.0, span + 1e-9, step)
+        xy, at = centre + r * np.stack([np.cos(t), np.sin(t)], axis=1), r * (t - t[0])
         n_gates = int(rng.integers(2))
-    xy, at = _run(line, pitch)
+    if kind != 2:
+        xy, at = _run(line, pitch)
+        keep = _spaced(xy, 2.0 * cfg.radius)  # a bend's corner
+        xy, at = xy[keep], at[keep]
     for _ in range(n_gates):
         width = cfg.gap_width * rng.uniform(1.0, 1.5)  # free width between the surfaces beside the gate
         keep = np.abs(at - rng.uniform(0.0, float(at[-1]) if len(at) else 0.0)) >= 0.5 * width + cfg.radius
