@@ -3,6 +3,7 @@
 heldout/  6 styles x densities (15, 25, 34 cylinders in 14 x 14 m) x 2 seeds, start (0, 0), goal
           (10, 10): worlds no training run sees (seeds 900000+, training draws from SeedSequence spawns).
 paper/    the six Figure-2 styles at the paper's density (34), one world each.
+structures/  the "structures" style (walls, bends, arcs; beyond Figure 2) x the same densities x 4 seeds.
 
     python eval/make_suites.py
 """
@@ -14,16 +15,17 @@ from pathlib import Path
 
 import numpy as np
 
-from drone_nav.config.world import WORLD_STYLES, WorldConfig
+from drone_nav.config.world import EXTRA_STYLES, WORLD_STYLES, WorldConfig
 from drone_nav.world import generate, save_world
 
 ROOT = Path(__file__).resolve().parent / "suites"
 DENSITIES = (15, 25, 34)
 SEEDS = (900_001, 900_002)
+STRUCTURE_SEEDS = (900_001, 900_002, 900_003, 900_004)
 
 
 def main() -> None:
-    for sub in ("heldout", "paper"):
+    for sub in ("heldout", "paper", "structures"):
         (ROOT / sub).mkdir(parents=True, exist_ok=True)
     for style in WORLD_STYLES:
         for count in DENSITIES:
@@ -33,8 +35,15 @@ def main() -> None:
                 save_world(w, ROOT / "heldout" / f"{w.name}.json")
         w = generate(dataclasses.replace(WorldConfig(), style=style), np.random.default_rng(800_000))
         save_world(w.replace(name=f"paper-{style}"), ROOT / "paper" / f"paper-{style}.json")
-    print(f"wrote {len(list((ROOT / 'heldout').glob('*.json')))} held-out and "
-          f"{len(list((ROOT / 'paper').glob('*.json')))} paper worlds under {ROOT}")
+    for style in EXTRA_STYLES:
+        for count in DENSITIES:
+            for seed in STRUCTURE_SEEDS:
+                cfg = dataclasses.replace(WorldConfig(), style=style, count=count)
+                w = generate(cfg, np.random.default_rng(seed)).replace(name=f"{style}-{count}-{seed}")
+                save_world(w, ROOT / "structures" / f"{w.name}.json")
+    print(f"wrote {len(list((ROOT / 'heldout').glob('*.json')))} held-out, "
+          f"{len(list((ROOT / 'paper').glob('*.json')))} paper and "
+          f"{len(list((ROOT / 'structures').glob('*.json')))} structures worlds under {ROOT}")
 
 
 if __name__ == "__main__":

@@ -244,6 +244,8 @@ def test_every_option_keeps_its_name_and_default(tmp_path: Path, monkeypatch: py
         (7, 2, 0.5, 50, 0.02, True, 1.0)
     assert (a.json, a.plot, a.video, tuple(a.video_size)) == (Path("m.json"), Path("f.png"), Path("v.mp4"), (320, 240))
     assert _parse(["--baseline", "pid", "--suite", "random:0,lattice:3"]).suite == "random:0,lattice:3"
+    assert _parse(["--baseline", "pid", "--style", "structures"]).style == "structures"  # beyond Figure 2
+    assert _parse(["--baseline", "pid", "--suite", "structures:2"]).suite == "structures:2"
     assert list(tmp_path.iterdir()) == []
 
 

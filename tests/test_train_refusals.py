@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
@@ -127,3 +128,13 @@ def test_hand_edited_checkpoint_gives_the_checkpoint_error(tiny: Path, tmp_path:
     save_checkpoint(latest, dict(good, config=config))
     with pytest.raises(CheckpointError, match=r"config lacks the \['env'\] tables"):
         load_checkpoint(latest)
+
+
+def test_world_style_beyond_the_figure_trains(tiny: Path, tmp_path: Path) -> None:
+    """``--world-style structures`` (beyond Figure 2) is accepted and the run trains on a world of that style."""
+    run = tmp_path / "run"
+    main(["--preset-file", str(tiny), "--run-dir", str(run), "--no-progress", "--stop-after", "1",
+          "--world-style", "structures"])
+    source = json.loads((run / "config.json").read_text())["world_source"]
+    assert (source["kind"], source["style"]) == ("style", "structures")
+    assert load_checkpoint(run / "checkpoints" / "latest.pt")["iteration"] == 1
