@@ -121,6 +121,8 @@ def test_structures_style_builds_closed_walls_and_loose_posts() -> None:
                     headings.append((across + 90.0) % 180.0 - 90.0)
         length = path_length_lower_bound(w)
         longer += length is not None and length > 1.02 * np.hypot(10, 10)
+    for count in (1, 2):  # too few for a structure: loose posts
+        assert generate(WorldConfig(style="structures", count=count), np.random.default_rng(0)).n_cylinders == count
     assert len(headings) >= 5 and np.ptp(headings) > 40.0  # walls at many headings, not one
     assert np.max(np.abs(headings)) <= 60.0 + 3.0
     assert longer >= 6

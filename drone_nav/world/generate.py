@@ -322,6 +322,7 @@ def _structure(cfg: WorldConfig, rng: np.random.Generator, pitch: float) -> np.n
 
 
 def _structures(cfg: WorldConfig, rng: np.random.Generator) -> np.ndarray:
+    """Structures on 65-100 % of the count, then loose posts (only posts where that share is under 3 cylinders)."""
     pitch = 2.0 * cfg.radius + rng.uniform(0.0, 0.9) * cfg.drone_radius  # surface gap < footprint: closed
     budget = cfg.count - round(rng.uniform(0.0, 0.35) * cfg.count)  # the rest: loose posts
     pts = np.zeros((0, 2))
@@ -333,7 +334,7 @@ def _structures(cfg: WorldConfig, rng: np.random.Generator) -> np.ndarray:
         if len(pts) and len(xy):  # nothing on another structure
             xy = xy[np.linalg.norm(xy[:, None, :] - pts[None, :, :], axis=-1).min(axis=1) >= pitch]
         pts = np.concatenate([pts, xy[: budget - len(pts)]])
-    if not len(pts):
+    if not len(pts) and budget >= 3:
         raise _RejectError(f"no structure fits in region {cfg.obstacle_region} clear of start and goal")
     return np.concatenate([pts, _scatter(cfg, rng, cfg.count - len(pts), pts)])
 
