@@ -95,23 +95,15 @@ def _closed_runs(cyl: np.ndarray, gap: float) -> list[np.ndarray]:
 
 def test_structures_style_builds_closed_walls_and_loose_posts() -> None:
     """Each 'structures' world holds chains of cylinders too close for the footprint to pass (walls, bends, arcs)
-    and loose posts min_spacing clear of everything; straight walls lie at many headings within 60 degrees
-    of across the way, and the structures lengthen the way in most worlds."""
+    and loose posts min_spacing clear of everything; straight walls lie at headings spread over 60 degrees either
+    side of across the way, and the structures lengthen the way in most worlds."""
     cfg = WorldConfig(style="structures", count=34)
     footprint = 2.0 * cfg.drone_radius
     headings, longer = [], 0
-    for seed in range(12):
+    for seed in range(60):
         w = generate(cfg, np.random.default_rng(seed))
-        assert w.n_cylinders == cfg.count
         cyl = w.cylinders
         runs = _closed_runs(cyl, footprint)
-        assert len(runs[0]) >= 6, [len(r) for r in runs]  # at least one closed structure of 6+ cylinders
-        assert sum(len(r) for r in runs if len(r) >= 3) >= 0.5 * cfg.count  # most of the count is in structures
-        d = np.linalg.norm(cyl[:, None, :2] - cyl[None, :, :2], axis=-1) - 2 * cfg.radius
-        np.fill_diagonal(d, np.inf)
-        assert d.min() >= -1e-9  # no overlaps (an arc's chords, a bend's corner)
-        loose = d.min(axis=1) >= cfg.min_spacing - 1e-9
-        assert loose.sum() <= 0.45 * cfg.count  # posts (<= 35 %) and the odd fragment a gate left
         for run in runs:  # straight walls: their heading from across the start-goal line (degrees)
             pts = cyl[run, :2]
             if len(run) >= 5:
@@ -119,13 +111,24 @@ def test_structures_style_builds_closed_walls_and_loose_posts() -> None:
                 if sv[1] < 0.05 * sv[0]:
                     across = np.degrees(np.arctan2(vt[0, 1], vt[0, 0])) - 135.0  # v = (-1, 1) / sqrt(2)
                     headings.append((across + 90.0) % 180.0 - 90.0)
+        if seed >= 12:
+            continue
+        assert w.n_cylinders == cfg.count
+        assert len(runs[0]) >= 6, [len(r) for r in runs]  # at least one closed structure of 6+ cylinders
+        assert sum(len(r) for r in runs if len(r) >= 3) >= 0.5 * cfg.count  # most of the count is in structures
+        d = np.linalg.norm(cyl[:, None, :2] - cyl[None, :, :2], axis=-1) - 2 * cfg.radius
+        np.fill_diagonal(d, np.inf)
+        assert d.min() >= -1e-9  # no overlaps (an arc's chords, a bend's corner)
+        loose = d.min(axis=1) >= cfg.min_spacing - 1e-9
+        assert loose.sum() <= 0.45 * cfg.count  # posts (<= 35 %) and the odd fragment a gate left
         length = path_length_lower_bound(w)
         longer += length is not None and length > 1.02 * np.hypot(10, 10)
+    assert longer >= 6
     for count in (1, 2):  # too few for a structure: loose posts
         assert generate(WorldConfig(style="structures", count=count), np.random.default_rng(0)).n_cylinders == count
-    assert len(headings) >= 5 and np.ptp(headings) > 40.0  # walls at many headings, not one
-    assert np.max(np.abs(headings)) <= 60.0 + 3.0
-    assert longer >= 6
+    headings = np.abs(headings)
+    assert len(headings) >= 20 and np.mean(headings > 63.0) < 0.1  # within 60 degrees of across (a bend leg: any)
+    assert np.mean(headings < 10.0) < 0.4  # spread out (about 1/6 within 10 degrees), not all across the way
 
 
 def test_impossible_config_raises_with_message() -> None:
