@@ -24,27 +24,27 @@ SEEDS = (900_001, 900_002)
 STRUCTURE_SEEDS = (900_001, 900_002, 900_003, 900_004)
 
 
+def _grid(styles: tuple[str, ...], seeds: tuple[int, ...], sub: str) -> None:
+    """One world per style x density x seed under ``sub``, named ``style-count-seed``."""
+    for style in styles:
+        for count in DENSITIES:
+            for seed in seeds:
+                cfg = dataclasses.replace(WorldConfig(), style=style, count=count)
+                w = generate(cfg, np.random.default_rng(seed)).replace(name=f"{style}-{count}-{seed}")
+                save_world(w, ROOT / sub / f"{w.name}.json")
+
+
 def main() -> None:
     for sub in ("heldout", "paper", "structures"):
         (ROOT / sub).mkdir(parents=True, exist_ok=True)
+    _grid(WORLD_STYLES, SEEDS, "heldout")
     for style in WORLD_STYLES:
-        for count in DENSITIES:
-            for seed in SEEDS:
-                cfg = dataclasses.replace(WorldConfig(), style=style, count=count)
-                w = generate(cfg, np.random.default_rng(seed)).replace(name=f"{style}-{count}-{seed}")
-                save_world(w, ROOT / "heldout" / f"{w.name}.json")
         w = generate(dataclasses.replace(WorldConfig(), style=style), np.random.default_rng(800_000))
         save_world(w.replace(name=f"paper-{style}"), ROOT / "paper" / f"paper-{style}.json")
-    for style in EXTRA_STYLES:
-        for count in DENSITIES:
-            for seed in STRUCTURE_SEEDS:
-                cfg = dataclasses.replace(WorldConfig(), style=style, count=count)
-                w = generate(cfg, np.random.default_rng(seed)).replace(name=f"{style}-{count}-{seed}")
-                save_world(w, ROOT / "structures" / f"{w.name}.json")
+    _grid(EXTRA_STYLES, STRUCTURE_SEEDS, "structures")
     print(f"wrote {len(list((ROOT / 'heldout').glob('*.json')))} held-out, "
           f"{len(list((ROOT / 'paper').glob('*.json')))} paper and "
           f"{len(list((ROOT / 'structures').glob('*.json')))} structures worlds under {ROOT}")
-
 
 if __name__ == "__main__":
     main()
