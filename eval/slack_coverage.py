@@ -22,12 +22,13 @@ from typing import Any
 
 import numpy as np
 
+from drone_nav.config import ConfigError
 from drone_nav.config.airframe import AirframeConfig
 from drone_nav.config.preset import load_preset
 from drone_nav.envs.sources import MixedWorlds, world_source
 from drone_nav.eval import suite_worlds
 from drone_nav.usage import UsageError
-from drone_nav.world import World, widest_slack
+from drone_nav.world import World, WorldError, widest_slack
 
 MOST_M = 1.0
 """Slacks are found up to this many metres a side (wider ways count as this)."""
@@ -87,7 +88,7 @@ def main(argv: list[str] | None = None) -> None:
         ap.error(f"--worlds must be >= 1, got {args.worlds}")
     try:
         doc = report(args.preset, args.suite, args.worlds, args.seed)
-    except UsageError as err:
+    except (UsageError, ConfigError, WorldError) as err:  # a bad preset or suite: named, no traceback
         ap.error(str(err))
     names = list(doc["presets"])
     print(f"footprint {doc['footprint_m']:.4f} m; slack capped at {MOST_M:g} m; {args.worlds} training worlds each")

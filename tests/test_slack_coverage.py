@@ -88,3 +88,6 @@ def test_cli_prints_the_table_and_writes_json_or_refuses_a_preset_without_worlds
     with pytest.raises(SystemExit):
         cov.main(["--preset", str(bare), "--suite", str(suite)])
     assert "has no [world] table" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        cov.main(["--preset", str(tmp_path / "missing.toml"), "--suite", str(suite)])
+    assert "missing.toml" in capsys.readouterr().err
