@@ -57,8 +57,8 @@ def test_each_style_generates_clear_solvable_deterministic(style: str) -> None:
         assert a.n_cylinders == cfg.count
     else:
         assert 0.6 * cfg.count <= a.n_cylinders <= cfg.count + 6
-    # Region and clearances.
-    x0, y0, x1, y1 = cfg.obstacle_region
+    # Region (switchbacks: their walls run to the arena walls, inside the bounds) and clearances.
+    x0, y0, x1, y1 = cfg.bounds if style == "switchbacks" else cfg.obstacle_region
     assert np.all((a.cylinders[:, 0] >= x0) & (a.cylinders[:, 0] <= x1))
     assert np.all((a.cylinders[:, 1] >= y0) & (a.cylinders[:, 1] <= y1))
     assert a.clearance(np.array(cfg.start[:2])).item() >= cfg.start_clearance - 1e-9
@@ -129,6 +129,42 @@ def test_structures_style_builds_closed_walls_and_loose_posts() -> None:
     headings = np.abs(headings)
     assert len(headings) >= 20 and np.mean(headings > 63.0) < 0.1  # within 60 degrees of across (a bend leg: any)
     assert np.mean(headings < 10.0) < 0.4  # spread out (about 1/6 within 10 degrees), not all across the way
+
+
+def _away_from_goal(world: World) -> float:
+    """Metres of the shortest way flown more than 90 degrees from the direction to the goal."""
+    found = solvable.smoothed_shortest_path(world, 0.3555)
+    assert found is not None
+    p = found[0]
+    seg, mid = np.diff(p, axis=0), 0.5 * (p[1:] + p[:-1])
+    return float(np.linalg.norm(seg, axis=1)[np.einsum("ij,ij->i", seg, world.goal[:2] - mid) < 0].sum())
+
+
+def test_switchbacks_walls_close_on_the_arena_and_turn_the_way_back() -> None:
+    """Each 'switchbacks' world has closed walls with one end on an arena wall and the other open by at least 1.2
+    gap widths; consecutive walls overlap from opposite arena walls, so the way zig-zags, at times back, away from
+    the goal (which no Figure-2 style and hardly a 'structures' world asks)."""
+    cfg = WorldConfig(style="switchbacks", count=34)
+    b = np.array(cfg.bounds)
+    back = longer = 0
+    for seed in range(40):
+        w = generate(cfg, np.random.default_rng(seed))
+        assert w.n_cylinders == cfg.count
+        cyl = w.cylinders
+        walls = [r for r in _closed_runs(cyl, 2.0 * cfg.drone_radius) if len(r) >= 8]
+        assert walls, seed
+        for run in walls:
+            xy = cyl[run, :2]
+            to_bound = np.minimum(xy - b[:2], b[2:] - xy).min(axis=1) - cfg.radius  # surface to arena wall
+            assert to_bound.min() < 2.0 * cfg.drone_radius, seed  # closed at one end
+            far = np.argmax(np.linalg.norm(xy - xy[np.argmin(to_bound)], axis=1))  # the other end's post
+            assert to_bound[far] >= 1.2 * cfg.gap_width - 1e-9, seed  # open
+        back += _away_from_goal(w) > 1.0
+        length = path_length_lower_bound(w)
+        longer += length is not None and length > 1.2 * np.hypot(10, 10)
+    assert back >= 4 and longer >= 10  # measured 6 and 14 of 40
+    assert sum(_away_from_goal(generate(WorldConfig(style=s), np.random.default_rng(k))) > 1.0
+               for s in ("random", "gaps", "structures") for k in range(4)) <= 1
 
 
 def test_impossible_config_raises_with_message() -> None:

@@ -22,8 +22,9 @@ from drone_nav.config.base import (
 #: Obstacle layout styles, in the order of the paper's Figure 2 panels (1)-(6).
 WORLD_STYLES: tuple[str, ...] = ("random", "corridor", "gaps", "lattice", "cluster", "two_clusters")
 #: Styles beyond the paper's figure (not in the default mix of :data:`WORLD_STYLES`): ``structures``, closed
-#: walls with gates, L-shaped bends and arcs (bays, rings) at random places and angles, among random posts.
-EXTRA_STYLES: tuple[str, ...] = ("structures",)
+#: walls with gates, L-shaped bends and arcs (bays, rings) at random places and angles, among random posts;
+#: ``switchbacks``, walls from alternate arena walls across the way, which zig-zags round their open ends.
+EXTRA_STYLES: tuple[str, ...] = ("structures", "switchbacks")
 #: Every style the generator knows.
 ALL_STYLES: tuple[str, ...] = WORLD_STYLES + EXTRA_STYLES
 
@@ -58,7 +59,8 @@ class WorldConfig:
     bounds: tuple[float, float, float, float] = (-2.0, -2.0, 14.0, 14.0)
     """Arena walls (xmin, ymin, xmax, ymax) (m); must contain the obstacle region, start and goal."""
     obstacle_region: tuple[float, float, float, float] = (0.0, 0.0, 14.0, 14.0)
-    """Where obstacle centres may be placed (xmin, ymin, xmax, ymax) (m)."""
+    """Where obstacle centres may be placed (xmin, ymin, xmax, ymax) (m); the "switchbacks" style's walls run on to
+    the arena walls (``bounds``)."""
     start: tuple[float, float, float] = (0.0, 0.0, 1.0)
     """Take-off position (x, y, z) (m)."""
     goal: tuple[float, float, float] = (10.0, 10.0, 1.0)

@@ -35,10 +35,16 @@ Beyond the figure (not in the default mix, :data:`drone_nav.config.world.EXTRA_S
   of ``count`` is used; the rest are loose posts ``min_spacing`` clear of everything. At most ``count``
   (a structure cut short where the count runs out, cylinders outside the region, in a clearance disc or
   on another structure dropped).
+- ``switchbacks``: 1-3 parallel closed walls (surfaces as in ``structures``) 2.5-4.5 m apart along the way, up to 60
+  degrees from across it, each from an arena wall (``bounds``, not ``obstacle_region``: a wall that left a band
+  free beside the arena wall would not turn the way) to 1-4 m past the middle of the way, consecutive ones from
+  opposite arena walls, open ends at least 1.2 ``gap_width`` from the arena wall: a zig-zag way, in part away from
+  the goal. The rest of ``count`` are loose posts; exactly ``count``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import itertools
 import math
@@ -339,6 +345,52 @@ def _structures(cfg: WorldConfig, rng: np.random.Generator) -> np.ndarray:
     return np.concatenate([pts, _scatter(cfg, rng, cfg.count - len(pts), pts)])
 
 
+def _wall_span(cfg: WorldConfig, centre: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Where the line through ``centre`` along unit ``w`` crosses the arena bounds, each end moved in by a radius (so
+    the end post's surface touches the arena wall): (A, B) with B - A along +w."""
+    x0, y0, x1, y1 = cfg.bounds
+    lo, hi = np.array([x0, y0]) + cfg.radius, np.array([x1, y1]) - cfg.radius
+    t_lo, t_hi = -math.inf, math.inf
+    for k in range(2):
+        if abs(w[k]) > 1e-12:
+            a, b = (lo[k] - centre[k]) / w[k], (hi[k] - centre[k]) / w[k]
+            t_lo, t_hi = max(t_lo, min(a, b)), min(t_hi, max(a, b))
+    return centre + t_lo * w, centre + t_hi * w
+
+
+def _switchbacks(cfg: WorldConfig, rng: np.random.Generator) -> np.ndarray:
+    """1-3 parallel closed walls 2.5-4.5 m apart, mostly across the way, each from an arena wall to 1-4 m past the
+    middle of the way, consecutive ones from opposite arena walls: the way zig-zags round their open ends, in part
+    away from the goal. The rest of the count: loose posts."""
+    s, g, u, v, dist = _axes(cfg)
+    pitch = 2.0 * cfg.radius + rng.uniform(0.0, 0.9) * cfg.drone_radius  # surface gap < footprint: closed
+    w = _rotation(rng.uniform(-math.pi / 3, math.pi / 3)) @ v
+    n = int(rng.integers(1, 4))
+    apart = rng.uniform(2.5, 4.5)  # m along the way between consecutive walls
+    at = rng.uniform(0.35, 0.65) * dist + apart * (np.arange(n) - 0.5 * (n - 1))
+    first = 1.0 if rng.random() < 0.5 else -1.0
+    lo, hi = np.array(cfg.bounds[:2]), np.array(cfg.bounds[2:])
+    middle = float(w @ (0.5 * (s + g)))
+    arena = dataclasses.replace(cfg, obstacle_region=cfg.bounds)  # walls on to the arena walls, clear of start, goal
+    pts = np.zeros((0, 2))
+    for i, f in enumerate(at):
+        side = first * (-1) ** i  # +1: closed on the arena wall at the +w end
+        a, b = _wall_span(cfg, s + f * u, w)
+        closed = b if side > 0 else a
+        end = middle - side * rng.uniform(1.0, 4.0)  # the open end's coordinate along w, past the middle
+        length = side * (float(w @ closed) - end)
+        if length < 2.0:
+            continue
+        xy, _ = _run(np.stack([closed, closed - side * length * w]), pitch)
+        to_wall = np.minimum(xy - lo, hi - xy).min(axis=1) - cfg.radius
+        near = np.arange(len(xy)) < max(1, len(xy) // 2)  # the closed half touches the arena wall
+        ok = (near | (to_wall >= 1.2 * cfg.gap_width)) & _allowed(arena, xy)
+        if len(pts):
+            ok &= np.linalg.norm(xy[:, None, :] - pts[None, :, :], axis=-1).min(axis=1) >= pitch
+        pts = np.concatenate([pts, xy[ok][: cfg.count - len(pts)]])  # cut from the open end: a wider opening
+    return np.concatenate([pts, _scatter(cfg, rng, cfg.count - len(pts), pts)])
+
+
 _STYLE_FNS: dict[str, Callable[[WorldConfig, np.random.Generator], np.ndarray]] = {
     "random": _random,
     "corridor": _corridor,
@@ -347,6 +399,7 @@ _STYLE_FNS: dict[str, Callable[[WorldConfig, np.random.Generator], np.ndarray]] 
     "cluster": _cluster,
     "two_clusters": _two_clusters,
     "structures": _structures,
+    "switchbacks": _switchbacks,
 }
 assert tuple(_STYLE_FNS) == STYLES
 
