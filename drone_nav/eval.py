@@ -101,7 +101,8 @@ class EvalArgs:
     layout: Path | None = None
     """World file (.txt/.csv plain map, or .json)."""
     style: str | None = None
-    """Generator style (with --world-seed): random, corridor, gaps, lattice, cluster, two_clusters."""
+    """Generator style (with --world-seed): the six of Figure 2 (random, corridor, gaps, lattice, cluster, two_clusters)
+    or one beyond it (structures, switchbacks; docs/worlds.md)."""
     world_seed: int = 0
     """Generator seed for --style."""
     suite: str | None = None

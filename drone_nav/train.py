@@ -49,7 +49,8 @@ class TrainArgs:
     preset_file: Path | None = None
     """A preset TOML file instead of --preset (sections [ppo], [env]; see train/README.md)."""
     world_style: str | None = None
-    """Generate the training world in this style (random, corridor, gaps, lattice, cluster, two_clusters)."""
+    """Generate the training world in this style: one of Figure 2 (random, corridor, gaps, lattice, cluster,
+    two_clusters) or beyond it (structures, switchbacks; docs/worlds.md)."""
     world_seed: int = 0
     """Seed of the generated world (with --world-style)."""
     world_file: Path | None = None

@@ -4,6 +4,7 @@ heldout/  6 styles x densities (15, 25, 34 cylinders in 14 x 14 m) x 2 seeds, st
           (10, 10): worlds no training run sees (seeds 900000+, training draws from SeedSequence spawns).
 paper/    the six Figure-2 styles at the paper's density (34), one world each.
 structures/  the "structures" style (walls, bends, arcs; beyond Figure 2) x the same densities x 4 seeds.
+switchbacks/ the "switchbacks" style (walls from alternate arena walls; beyond Figure 2), the same grid.
 
     python eval/make_suites.py
 """
@@ -15,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drone_nav.config.world import EXTRA_STYLES, WORLD_STYLES, WorldConfig
+from drone_nav.config.world import WORLD_STYLES, WorldConfig
 from drone_nav.world import generate, save_world
 
 ROOT = Path(__file__).resolve().parent / "suites"
@@ -35,16 +36,18 @@ def _grid(styles: tuple[str, ...], seeds: tuple[int, ...], sub: str) -> None:
 
 
 def main() -> None:
-    for sub in ("heldout", "paper", "structures"):
+    for sub in ("heldout", "paper", "structures", "switchbacks"):
         (ROOT / sub).mkdir(parents=True, exist_ok=True)
     _grid(WORLD_STYLES, SEEDS, "heldout")
     for style in WORLD_STYLES:
         w = generate(dataclasses.replace(WorldConfig(), style=style), np.random.default_rng(800_000))
         save_world(w.replace(name=f"paper-{style}"), ROOT / "paper" / f"paper-{style}.json")
-    _grid(EXTRA_STYLES, STRUCTURE_SEEDS, "structures")
+    _grid(("structures",), STRUCTURE_SEEDS, "structures")
+    _grid(("switchbacks",), STRUCTURE_SEEDS, "switchbacks")
     print(f"wrote {len(list((ROOT / 'heldout').glob('*.json')))} held-out, "
-          f"{len(list((ROOT / 'paper').glob('*.json')))} paper and "
-          f"{len(list((ROOT / 'structures').glob('*.json')))} structures worlds under {ROOT}")
+          f"{len(list((ROOT / 'paper').glob('*.json')))} paper, "
+          f"{len(list((ROOT / 'structures').glob('*.json')))} structures and "
+          f"{len(list((ROOT / 'switchbacks').glob('*.json')))} switchbacks worlds under {ROOT}")
 
 if __name__ == "__main__":
     main()
