@@ -27,12 +27,24 @@ def _fence(gap_centre_spacing: float) -> World:
                  cylinders=np.array([[5.0, y, 0.25, 3.0] for y in ys]))
 
 
-def _preset(path: Path, radius: str) -> Path:
+def _chicane() -> World:
+    """Two touching-post walls from opposite arena walls; the goal east of the second's open west end: the way runs
+    west between them, away from the goal, for several metres."""
+    def wall(y: float, x0: float, x1: float) -> np.ndarray:
+        xs = np.arange(x0, x1 + 1e-9, 0.5)
+        return np.column_stack([xs, np.full(len(xs), y), np.full(len(xs), 0.25), np.full(len(xs), 3.0)])
+
+    return World(name="chicane", bounds=np.array([-2.0, -2.0, 14.0, 14.0]), start=np.array([0.0, 0.0, 1.0]),
+                 goal=np.array([10.0, 10.0, 1.0]), goal_radius=0.5,
+                 cylinders=np.concatenate([wall(3.0, -1.75, 8.0), wall(6.0, 6.0, 13.75)]))
+
+
+def _preset(path: Path, radius: str, style: str = "random", count: int = 60) -> Path:
     path.write_text(f"""control_period = 0.02
 [world]
-styles = ["random"]
-count_min = 60
-count_max = 60
+styles = ["{style}"]
+count_min = {count}
+count_max = {count}
 [world.ranges]
 radius = {radius}
 """)
@@ -68,6 +80,26 @@ def test_report_sets_a_tight_fence_against_open_and_dense_training(tmp_path: Pat
     assert worlds["fence-1.5"]["coverage"][str(thin)] == 0.0
     assert worlds["fence-1.5"]["coverage"][str(fat)] > 0.0
     assert worlds["open"]["coverage"] == {str(thin): 1.0, str(fat): 1.0}
+
+
+def test_way_back_coverage_needs_training_worlds_that_turn_back(tmp_path: Path) -> None:
+    """A chicane's way back is covered only by training worlds with as long a one: none among random posts, some
+    among switchbacks; a world without a way back has no such coverage (None)."""
+    suite = tmp_path / "suite"
+    suite.mkdir()
+    save_world(_chicane(), suite / "chicane.json")
+    save_world(_fence(1.5), suite / "fence.json")
+    posts = _preset(tmp_path / "posts.toml", "[0.25, 0.25]", count=34)
+    zigzag = _preset(tmp_path / "zigzag.toml", "[0.25, 0.25]", style="switchbacks", count=40)
+    doc = _cov().report([posts, zigzag], [str(suite)], n=12, seed=0)
+    worlds = {w["name"]: w for w in doc["worlds"]}
+    assert 0.5 < worlds["chicane"]["way_back_m"] < 5.0  # 1.02 m
+    assert worlds["chicane"]["back_coverage"][str(posts)] == 0.0
+    assert worlds["chicane"]["back_coverage"][str(zigzag)] > 0.0
+    assert worlds["fence-1.5"]["way_back_m"] == 0.0
+    assert worlds["fence-1.5"]["back_coverage"] == {str(posts): None, str(zigzag): None}
+    assert doc["presets"][str(posts)]["share_back_over"]["0.5"] == 0.0
+    assert doc["presets"][str(zigzag)]["share_back_over"]["0.5"] > 0.0
 
 
 def test_cli_prints_the_table_and_writes_json_or_refuses_a_preset_without_worlds(

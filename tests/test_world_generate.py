@@ -19,6 +19,7 @@ from drone_nav.world import (
     path_length_lower_bound,
     shortest_path,
     solvable,
+    way_back,
 )
 
 
@@ -132,12 +133,9 @@ def test_structures_style_builds_closed_walls_and_loose_posts() -> None:
 
 
 def _away_from_goal(world: World) -> float:
-    """Metres of the shortest way flown more than 90 degrees from the direction to the goal."""
-    found = solvable.smoothed_shortest_path(world, 0.3555)
+    found = way_back(world, 0.3555)
     assert found is not None
-    p = found[0]
-    seg, mid = np.diff(p, axis=0), 0.5 * (p[1:] + p[:-1])
-    return float(np.linalg.norm(seg, axis=1)[np.einsum("ij,ij->i", seg, world.goal[:2] - mid) < 0].sum())
+    return found
 
 
 def test_switchbacks_walls_close_on_the_arena_and_turn_the_way_back() -> None:
@@ -162,9 +160,36 @@ def test_switchbacks_walls_close_on_the_arena_and_turn_the_way_back() -> None:
         back += _away_from_goal(w) > 1.0
         length = path_length_lower_bound(w)
         longer += length is not None and length > 1.2 * np.hypot(10, 10)
-    assert back >= 4 and longer >= 10  # measured 6 and 14 of 40
+    assert back >= 4 and longer >= 10  # measured 7 and 14 of 40
     assert sum(_away_from_goal(generate(WorldConfig(style=s), np.random.default_rng(k))) > 1.0
                for s in ("random", "gaps", "structures") for k in range(4)) <= 1
+
+
+def test_way_back_is_the_chicane_leg_flown_away_from_the_goal() -> None:
+    """Two touching-post walls from opposite arena walls, the goal beyond the second's west end but east of it: the
+    way runs west between them, away from the goal, for several metres; without the second wall it never does."""
+    def wall(y: float, x0: float, x1: float) -> np.ndarray:
+        xs = np.arange(x0, x1 + 1e-9, 0.5)
+        return np.column_stack([xs, np.full(len(xs), y), np.full(len(xs), 0.25), np.full(len(xs), 3.0)])
+
+    w = _empty(goal=(12.0, 10.0, 1.0)).with_cylinders(np.concatenate([wall(3.0, -1.75, 8.0), wall(6.0, 2.0, 13.75)]))
+    back = way_back(w, 0.3555)
+    assert back is not None and 5.0 < back < 9.0  # the leg from the first wall's east end to the second's west end
+    assert way_back(w.with_cylinders(wall(3.0, -1.75, 8.0)), 0.3555) == 0.0
+    assert way_back(_empty(), 0.3555) == 0.0
+    assert way_back(w.with_cylinders(wall(3.0, -1.75, 13.75)), 0.3555) is None  # closed: no way at all
+
+
+def test_away_length_is_exact_on_straight_legs() -> None:
+    g = np.array([0.0, 10.0])
+    # East along y = 0 from x = -4 to 6: away from (0, 10) once past x = 0, 6 m. Then straight to the goal: 0.
+    assert solvable.away_length(np.array([[-4.0, 0.0], [6.0, 0.0], [0.0, 10.0]]), g) == pytest.approx(6.0)
+    assert solvable.away_length(np.array([[-8.0, 0.0], [2.0, 0.0]]), g) == pytest.approx(2.0)  # its last 2 m
+    # 79-90 degrees off the goal direction is not away: east from (-2, 0) to (0, 0).
+    assert solvable.away_length(np.array([[-2.0, 0.0], [0.0, 0.0]]), g) == 0.0
+    # Straight away (south) the whole way, and a leg that only turns away past its end.
+    assert solvable.away_length(np.array([[0.0, 5.0], [0.0, 2.0]]), g) == pytest.approx(3.0)
+    assert solvable.away_length(np.array([[-3.0, 12.0], [-1.0, 12.0]]), g) == 0.0
 
 
 def test_impossible_config_raises_with_message() -> None:

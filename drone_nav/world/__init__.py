@@ -7,7 +7,7 @@ import light; import it directly.
 from drone_nav.world.files import load_world, save_world
 from drone_nav.world.generate import STYLES, default_world, generate
 from drone_nav.world.layout import MeshObstacle, World, WorldError, WorldFileError
-from drone_nav.world.solvable import is_solvable, path_length_lower_bound, shortest_path, widest_slack
+from drone_nav.world.solvable import is_solvable, path_length_lower_bound, shortest_path, way_back, widest_slack
 
 __all__ = [
     "STYLES",
@@ -22,5 +22,6 @@ __all__ = [
     "path_length_lower_bound",
     "save_world",
     "shortest_path",
+    "way_back",
     "widest_slack",
 ]

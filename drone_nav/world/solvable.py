@@ -425,6 +425,25 @@ def widest_slack(world: World, drone_radius: float = DEFAULT_DRONE_RADIUS, resol
     return lo
 
 
+def way_back(world: World, drone_radius: float = DEFAULT_DRONE_RADIUS,
+             resolution: float = DEFAULT_RESOLUTION) -> float | None:
+    """Metres of the shortest way (:func:`smoothed_shortest_path`) flown more than 90 degrees from the direction to
+    the goal, i.e. away from it (a chicane's U-turn; 0 where the way only bends round obstacles), or None when there
+    is no way (:func:`away_length`)."""
+    found = smoothed_shortest_path(world, drone_radius, resolution)
+    return None if found is None else away_length(found[0], world.goal[:2])
+
+
+def away_length(path: np.ndarray, goal: np.ndarray) -> float:
+    """Length of the (P, 2) m polyline ``path`` along which it heads more than 90 degrees from the direction to
+    ``goal`` (2,) m, exactly: on a straight segment A -> B the heading is fixed and the goal direction turns
+    monotonically, so the part away from the goal is the tail beyond t* = (B - A).(g - A) / |B - A|^2."""
+    a, d = path[:-1], np.diff(path, axis=0)
+    sq = np.einsum("ij,ij->i", d, d)
+    t = np.einsum("ij,ij->i", d, goal - a) / np.maximum(sq, 1e-24)
+    return float(np.sum(np.sqrt(sq) * (1.0 - np.clip(t, 0.0, 1.0))))
+
+
 def cost_to_go(world: World, drone_radius: float = DEFAULT_DRONE_RADIUS,
                resolution: float = DEFAULT_RESOLUTION, soft_margin: float = 0.0,
                soft_weight: float = 0.0) -> tuple[np.ndarray, OccupancyGrid]:
