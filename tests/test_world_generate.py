@@ -165,6 +165,16 @@ def test_switchbacks_walls_close_on_the_arena_and_turn_the_way_back() -> None:
                for s in ("random", "gaps", "structures") for k in range(4)) <= 1
 
 
+def test_switchbacks_walls_stay_in_the_arena_for_a_short_way_near_its_edge() -> None:
+    """A short way along the arena's south edge puts the outer walls' centre lines behind the start or beyond the
+    goal: every post must still stand inside the arena (surface within the bounds)."""
+    cfg = WorldConfig(style="switchbacks", count=30, bounds=(0.0, 0.0, 14.0, 14.0),
+                      obstacle_region=(1.0, 1.0, 13.0, 13.0), start=(0.6, 7.0, 1.0), goal=(8.6, 7.0, 1.0))
+    for seed in range(40):
+        c = generate(cfg, np.random.default_rng(seed)).cylinders
+        assert np.all(c[:, :2] - c[:, 2:3] >= -1e-9) and np.all(c[:, :2] + c[:, 2:3] <= 14.0 + 1e-9), seed
+
+
 def test_way_back_is_the_chicane_leg_flown_away_from_the_goal() -> None:
     """Two touching-post walls from opposite arena walls, the goal beyond the second's west end but east of it: the
     way runs west between them, away from the goal, for several metres; without the second wall it never does."""

@@ -345,9 +345,9 @@ def _structures(cfg: WorldConfig, rng: np.random.Generator) -> np.ndarray:
     return np.concatenate([pts, _scatter(cfg, rng, cfg.count - len(pts), pts)])
 
 
-def _wall_span(cfg: WorldConfig, centre: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _wall_span(cfg: WorldConfig, centre: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """Where the line through ``centre`` along unit ``w`` crosses the arena bounds, each end moved in by a radius (so
-    the end post's surface touches the arena wall): (A, B) with B - A along +w."""
+    the end post's surface touches the arena wall): (A, B) with B - A along +w; None where it misses the arena."""
     x0, y0, x1, y1 = cfg.bounds
     lo, hi = np.array([x0, y0]) + cfg.radius, np.array([x1, y1]) - cfg.radius
     t_lo, t_hi = -math.inf, math.inf
@@ -355,7 +355,7 @@ def _wall_span(cfg: WorldConfig, centre: np.ndarray, w: np.ndarray) -> tuple[np.
         if abs(w[k]) > 1e-12:
             a, b = (lo[k] - centre[k]) / w[k], (hi[k] - centre[k]) / w[k]
             t_lo, t_hi = max(t_lo, min(a, b)), min(t_hi, max(a, b))
-    return centre + t_lo * w, centre + t_hi * w
+    return None if t_lo >= t_hi else (centre + t_lo * w, centre + t_hi * w)
 
 
 def _switchbacks(cfg: WorldConfig, rng: np.random.Generator) -> np.ndarray:
@@ -375,8 +375,10 @@ def _switchbacks(cfg: WorldConfig, rng: np.random.Generator) -> np.ndarray:
     pts = np.zeros((0, 2))
     for i, f in enumerate(at):
         side = first * (-1) ** i  # +1: closed on the arena wall at the +w end
-        a, b = _wall_span(cfg, s + f * u, w)
-        closed = b if side > 0 else a
+        span = _wall_span(cfg, s + float(np.clip(f, 0.0, dist)) * u, w)
+        if span is None:
+            continue
+        closed = span[1] if side > 0 else span[0]
         end = middle - side * rng.uniform(1.0, 4.0)  # the open end's coordinate along w, past the middle
         length = side * (float(w @ closed) - end)
         if length < 2.0:
@@ -384,7 +386,7 @@ def _switchbacks(cfg: WorldConfig, rng: np.random.Generator) -> np.ndarray:
         xy, _ = _run(np.stack([closed, closed - side * length * w]), pitch)
         to_wall = np.minimum(xy - lo, hi - xy).min(axis=1) - cfg.radius
         near = np.arange(len(xy)) < max(1, len(xy) // 2)  # the closed half touches the arena wall
-        ok = (near | (to_wall >= 1.2 * cfg.gap_width)) & _allowed(arena, xy)
+        ok = (near | (to_wall >= 1.2 * cfg.gap_width)) & (to_wall >= -1e-9) & _allowed(arena, xy)
         if len(pts):
             ok &= np.linalg.norm(xy[:, None, :] - pts[None, :, :], axis=-1).min(axis=1) >= pitch
         pts = np.concatenate([pts, xy[ok][: cfg.count - len(pts)]])  # cut from the open end: a wider opening
