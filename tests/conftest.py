@@ -17,6 +17,13 @@ from types import ModuleType
 
 import pytest
 
+# torchrl's "torchrl" logger gets a StreamHandler bound to whatever sys.stdout is when torchrl is first imported. Were
+# that inside a test using capsys, the handler would keep that test's capture stream, closed when the test ends, and
+# each later INFO line (e.g. "Initialized LazyTensorStorage") would print a "--- Logging error ---" traceback into
+# some other test's captured stderr (tests/test_eval_refusals.py, run alone, failed so). Imported here, at start-up,
+# it binds to pytest's session-wide capture, which lives as long as the run.
+import torchrl  # noqa: F401,E402
+
 try:  # hypothesis keeps its working files out of the checkout
     from hypothesis import settings
     from hypothesis.configuration import set_hypothesis_home_dir
