@@ -15,6 +15,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from types import ModuleType
 
+import numpy as np
 import pytest
 
 # torchrl's "torchrl" logger gets a StreamHandler bound to whatever sys.stdout is when torchrl is first imported. Were
@@ -58,6 +59,12 @@ def eval_script(name: str) -> ModuleType:
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
+
+
+def post_wall(y: float, x0: float, x1: float) -> np.ndarray:
+    """(K, 4) cylinders (x, y, radius 0.25, height 3) every 0.5 m from x0 to x1 along y: touching, closed."""
+    xs = np.arange(x0, x1 + 1e-9, 0.5)
+    return np.column_stack([xs, np.full(len(xs), y), np.full(len(xs), 0.25), np.full(len(xs), 3.0)])
 
 
 def tiny_preset(epochs: int = 2, total_frames: int = 320, eval_episodes: int = 4) -> str:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import eval_script
+from conftest import eval_script, post_wall
 
 from drone_nav.world import World
 from drone_nav.world.files import save_world
@@ -30,13 +30,9 @@ def _fence(gap_centre_spacing: float) -> World:
 def _chicane() -> World:
     """Two touching-post walls from opposite arena walls; the goal east of the second's open west end: the way runs
     west between them, away from the goal, for several metres."""
-    def wall(y: float, x0: float, x1: float) -> np.ndarray:
-        xs = np.arange(x0, x1 + 1e-9, 0.5)
-        return np.column_stack([xs, np.full(len(xs), y), np.full(len(xs), 0.25), np.full(len(xs), 3.0)])
-
     return World(name="chicane", bounds=np.array([-2.0, -2.0, 14.0, 14.0]), start=np.array([0.0, 0.0, 1.0]),
                  goal=np.array([10.0, 10.0, 1.0]), goal_radius=0.5,
-                 cylinders=np.concatenate([wall(3.0, -1.75, 8.0), wall(6.0, 6.0, 13.75)]))
+                 cylinders=np.concatenate([post_wall(3.0, -1.75, 8.0), post_wall(6.0, 6.0, 13.75)]))
 
 
 def _preset(path: Path, radius: str, style: str = "random", count: int = 60) -> Path:

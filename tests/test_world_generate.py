@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import post_wall
 from scipy import ndimage
 from scipy.sparse.csgraph import connected_components
 
@@ -178,16 +179,13 @@ def test_switchbacks_walls_stay_in_the_arena_for_a_short_way_near_its_edge() -> 
 def test_way_back_is_the_chicane_leg_flown_away_from_the_goal() -> None:
     """Two touching-post walls from opposite arena walls, the goal beyond the second's west end but east of it: the
     way runs west between them, away from the goal, for several metres; without the second wall it never does."""
-    def wall(y: float, x0: float, x1: float) -> np.ndarray:
-        xs = np.arange(x0, x1 + 1e-9, 0.5)
-        return np.column_stack([xs, np.full(len(xs), y), np.full(len(xs), 0.25), np.full(len(xs), 3.0)])
-
-    w = _empty(goal=(12.0, 10.0, 1.0)).with_cylinders(np.concatenate([wall(3.0, -1.75, 8.0), wall(6.0, 2.0, 13.75)]))
+    walls = np.concatenate([post_wall(3.0, -1.75, 8.0), post_wall(6.0, 2.0, 13.75)])
+    w = _empty(goal=(12.0, 10.0, 1.0)).with_cylinders(walls)
     back = way_back(w, 0.3555)
     assert back is not None and 5.0 < back < 9.0  # the leg from the first wall's east end to the second's west end
-    assert way_back(w.with_cylinders(wall(3.0, -1.75, 8.0)), 0.3555) == 0.0
+    assert way_back(w.with_cylinders(post_wall(3.0, -1.75, 8.0)), 0.3555) == 0.0
     assert way_back(_empty(), 0.3555) == 0.0
-    assert way_back(w.with_cylinders(wall(3.0, -1.75, 13.75)), 0.3555) is None  # closed: no way at all
+    assert way_back(w.with_cylinders(post_wall(3.0, -1.75, 13.75)), 0.3555) is None  # closed: no way at all
 
 
 def test_away_length_is_exact_on_straight_legs() -> None:
