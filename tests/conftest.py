@@ -23,7 +23,7 @@ import pytest
 # each later INFO line (e.g. "Initialized LazyTensorStorage") would print a "--- Logging error ---" traceback into
 # some other test's captured stderr (tests/test_eval_refusals.py, run alone, failed so). Imported here, at start-up,
 # it binds to pytest's session-wide capture, which lives as long as the run.
-import torchrl  # noqa: F401,E402
+import torchrl  # noqa: F401
 
 try:  # hypothesis keeps its working files out of the checkout
     from hypothesis import settings
