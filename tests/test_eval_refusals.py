@@ -181,6 +181,7 @@ def test_gl_probe_names_the_missing_library_and_its_package() -> None:
 
 
 def test_training_runs_with_an_unusable_gl_backend(tmp_path: Path) -> None:
+    """Training needs no GL; and its stdout is the run's JSON summary alone (no library's log lines in it)."""
     from conftest import tiny_preset
 
     preset = tmp_path / "tiny.toml"
@@ -191,6 +192,7 @@ def test_training_runs_with_an_unusable_gl_backend(tmp_path: Path) -> None:
                          timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     assert (tmp_path / "run" / "checkpoints" / "latest.pt").is_file()
+    assert json.loads(out.stdout)["frames"] == 160, out.stdout[:500]
 
 
 def test_hand_edited_checkpoint_is_one_checkpoint_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

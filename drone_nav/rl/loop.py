@@ -497,7 +497,8 @@ def update(learner: Learner, cfg: PPOConfig, data: TensorDictBase, it: int,
     learner.buffer.empty()
     # Only what the loss reads goes into the buffer: each minibatch gathers every key it holds.
     keys = [*learner.loss_fn.in_keys, "advantage", "value_target", "state_value"]
-    learner.buffer.extend(data.select(*keys, strict=False).reshape(-1))
+    with ppo.quiet_logger("torchrl"):  # the lazy storage's "Initialized LazyTensorStorage" line, not ours to print
+        learner.buffer.extend(data.select(*keys, strict=False).reshape(-1))
     logs: dict[str, list[float]] = {"loss_objective": [], "loss_critic": [], "loss_entropy": [], "entropy": []}
     if learner.anchor is not None:
         logs["loss_anchor"] = []

@@ -26,7 +26,7 @@ from drone_nav.config.ppo import PPOConfig
 from drone_nav.config.preset import drone_config_from_dict, env_config_from_dict
 from drone_nav.rl.checkpoint import load_checkpoint, world_from_description
 from drone_nav.rl.models import ACTION_DIM, make_actor
-from drone_nav.rl.ppo import RunningStats
+from drone_nav.rl.ppo import RunningStats, quiet_logger
 from drone_nav.world.layout import World
 
 
@@ -124,9 +124,8 @@ class _QuietExporter:
         import logging
         import warnings
 
-        self._log = logging.getLogger("torch.onnx._internal.exporter._registration")
-        self._level = self._log.level
-        self._log.setLevel(logging.ERROR)
+        self._log = quiet_logger("torch.onnx._internal.exporter._registration", logging.ERROR)
+        self._log.__enter__()
         self._warnings = warnings.catch_warnings()
         self._warnings.__enter__()
         warnings.filterwarnings("ignore", message=r"`isinstance\(treespec, LeafSpec\)` is deprecated",
@@ -134,7 +133,7 @@ class _QuietExporter:
 
     def __exit__(self, *exc: object) -> None:
         self._warnings.__exit__(*exc)
-        self._log.setLevel(self._level)
+        self._log.__exit__(None, None, None)
 
 
 def onnx_model_bytes(pilot: PolicyPilot) -> bytes:

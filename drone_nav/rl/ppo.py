@@ -7,8 +7,10 @@ iteration boundary replays exactly what an uninterrupted run does.
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 import numpy as np
 import torch
@@ -198,6 +200,20 @@ def make_buffer(cfg: PPOConfig) -> ReplayBuffer:
     """One batch, sampled in ``minibatch_size`` chunks without replacement (one epoch per pass)."""
     return ReplayBuffer(storage=LazyTensorStorage(cfg.frames_per_batch),
                         sampler=SamplerWithoutReplacement(), batch_size=cfg.minibatch_size)
+
+
+@contextlib.contextmanager
+def quiet_logger(name: str, level: int = logging.WARNING) -> Iterator[None]:
+    """Within the block, the logger ``name`` passes only records at ``level`` or above; its level is restored
+    after. For what a library says about itself at INFO in the middle of a run's output (torchrl announces each
+    storage's first fill, in colour, on stdout); anything at ``level`` still comes through."""
+    log = logging.getLogger(name)
+    before = log.level
+    log.setLevel(max(level, log.getEffectiveLevel()))
+    try:
+        yield
+    finally:
+        log.setLevel(before)
 
 
 def make_optimizer(cfg: PPOConfig, loss: ClipPPOLoss) -> torch.optim.Adam:
