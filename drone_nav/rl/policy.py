@@ -9,7 +9,11 @@ normalisation folded in, ``obs (B, obs_dim) float32 -> action (B, 2) in [-1, 1]`
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import os
+import warnings
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -115,25 +119,15 @@ class PolicyPilot:
         return DeterministicPolicy(mlp, self.loc, self.scale, self.ppo_cfg.distribution == "tanh_normal").eval()
 
 
-class _QuietExporter:
+@contextlib.contextmanager
+def _quiet_exporter() -> Iterator[None]:
     """Silence what torch's exporter says about itself, not about our model: its registry logs a warning per
     torchvision op it skips (torchvision is not a dependency), and torch.export's own pytree code trips one of
     torch's FutureWarnings. Anything else it says still comes through."""
-
-    def __enter__(self) -> None:
-        import logging
-        import warnings
-
-        self._log = quiet_logger("torch.onnx._internal.exporter._registration", logging.ERROR)
-        self._log.__enter__()
-        self._warnings = warnings.catch_warnings()
-        self._warnings.__enter__()
+    with quiet_logger("torch.onnx._internal.exporter._registration", logging.ERROR), warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=r"`isinstance\(treespec, LeafSpec\)` is deprecated",
                                 category=FutureWarning)
-
-    def __exit__(self, *exc: object) -> None:
-        self._warnings.__exit__(*exc)
-        self._log.__exit__(None, None, None)
+        yield
 
 
 def onnx_model_bytes(pilot: PolicyPilot) -> bytes:
@@ -143,7 +137,7 @@ def onnx_model_bytes(pilot: PolicyPilot) -> bytes:
     (batch, 2) in [-1, 1]; the batch size is dynamic; weights inside the model (no external data file)."""
     module = pilot.deterministic_module()
     example = torch.zeros(2, pilot.env_cfg.obs_dim)  # batch 2: a batch of 1 would be specialised
-    with _QuietExporter():
+    with _quiet_exporter():
         program = torch.onnx.export(module, (example,), input_names=["observation"], output_names=["action"],
                                     dynamic_shapes=({0: torch.export.Dim("batch")},), dynamo=True,
                                     external_data=False, verbose=False)
@@ -172,7 +166,7 @@ def export_program(pilot: PolicyPilot, path: str | os.PathLike[str]) -> Path:
     program = torch.export.export(pilot.deterministic_module(), (example,),
                                   dynamic_shapes=({0: torch.export.Dim("batch")},))
     buf = io.BytesIO()
-    with _QuietExporter():
+    with _quiet_exporter():
         torch.export.save(program, buf)
     atomic_write(path, buf.getvalue())
     return path
