@@ -68,6 +68,29 @@ def test_malformed_text_line_names_file_and_line(tmp_path: Path) -> None:
         load_world(path)
 
 
+def test_space_separated_lines_and_a_column_header_load_like_commas(tmp_path: Path) -> None:
+    """``numpy.savetxt`` (spaces), tab-separated and header-topped CSV exports of a map are the same world as
+    the comma-separated file; a header anywhere but the first cylinder line is still an error."""
+    w = _world()
+    save_world(w, tmp_path / "ref.txt")
+    ref = load_world(tmp_path / "ref.txt")
+    xyr = w.cylinders[:, :3]
+    np.savetxt(tmp_path / "spaces.txt", xyr, fmt="%.17g")
+    (tmp_path / "tabs.csv").write_text("# @goal\t10 10 1\nX\tY\tRadius\n"
+                                       + "".join(f"{x!r}\t{y!r}  {r!r}\n" for x, y, r in xyr.tolist()))
+    (tmp_path / "header.csv").write_text("x,y,r\n" + "".join(f"{x!r}, {y!r},{r!r}\n" for x, y, r in xyr.tolist()))
+    for name in ("spaces.txt", "tabs.csv", "header.csv"):
+        got = load_world(tmp_path / name)
+        np.testing.assert_array_equal(got.cylinders, ref.cylinders, err_msg=name)
+        np.testing.assert_array_equal(got.goal, ref.goal, err_msg=name)
+    (tmp_path / "late.csv").write_text("1, 2\nx, y\n")
+    with pytest.raises(WorldFileError, match=r"late\.csv:2: expected 'x,y' or 'x,y,radius', got 'x, y'"):
+        load_world(tmp_path / "late.csv")
+    (tmp_path / "gap.csv").write_text("1,,2\n")
+    with pytest.raises(WorldFileError, match=r"gap\.csv:1: expected 'x,y'"):
+        load_world(tmp_path / "gap.csv")
+
+
 def test_obstacle_on_start_or_goal(tmp_path: Path) -> None:
     path = tmp_path / "s.txt"
     path.write_text("5, 5\n0.2, 0.1\n")
@@ -204,14 +227,14 @@ def test_bounds_grow_around_cylinders_on_every_side(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize(("text", "pattern"), [
-    ("# @bounds 1, 2, 3\n", r"d\.txt:1: @bounds: expected 4 comma-separated numbers, got '1, 2, 3'"),
-    ("\n# @start 0, 0\n", r"d\.txt:2: @start: expected 3 comma-separated numbers"),
-    ("# @goal 1, 2, x\n", r"d\.txt:1: @goal: expected 3 comma-separated numbers, got '1, 2, x'"),
+    ("# @bounds 1, 2, 3\n", r"d\.txt:1: @bounds: expected 4 numbers \(comma- or space-separated\), got '1, 2, 3'"),
+    ("\n# @start 0, 0\n", r"d\.txt:2: @start: expected 3 numbers"),
+    ("# @goal 1, 2, x\n", r"d\.txt:1: @goal: expected 3 numbers \(comma- or space-separated\), got '1, 2, x'"),
     ("# @goal 10, inf, 1\n", r"d\.txt:1: @goal: numbers must be finite, got '10, inf, 1'"),
     ("# @goal_radius 0\n", r"d\.txt:1: @goal_radius must be > 0, got 0\.0"),
     ("# @height -1\n", r"d\.txt:1: @height must be > 0, got -1\.0"),
     ("# @radius 0\n5, 5\n", r"d\.txt:1: @radius must be > 0, got 0\.0"),
-    ("# @radius 1, 2\n", r"d\.txt:1: @radius: expected 1 comma-separated numbers"),
+    ("# @radius 1, 2\n", r"d\.txt:1: @radius: expected 1 number \(comma- or space-separated\), got '1, 2'"),
     ("# @name x\n# @Start 0, 0, 1\n", r"d\.txt:2: unknown directive '@Start' \(known: @name, @bounds"),
     ("5, 5, -0.2\n", r"d\.txt:1: radius must be > 0, got -0\.2"),
     ("5, 5, 0\n", r"d\.txt:1: radius must be > 0, got 0\.0"),

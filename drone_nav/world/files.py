@@ -1,8 +1,10 @@
 """Reading and writing world files; the format is chosen by the file suffix.
 
-**Plain text** (``.txt``, ``.csv``): one cylinder per line, ``x, y`` or ``x, y, radius`` (m, comma
-separated, whitespace tolerated). Blank lines and ``#`` comments (whole-line or trailing) are
-ignored, except *directives*: comment lines of the form ``# @key value`` that override defaults::
+**Plain text** (``.txt``, ``.csv``): one cylinder per line, ``x, y`` or ``x, y, radius`` (m, separated
+by commas or by spaces/tabs, as ``numpy.savetxt`` writes them). A first cylinder line that is a column
+header, ``x, y`` or ``x, y, radius`` (or ``r``; any case), is skipped. Blank lines and ``#`` comments
+(whole-line or trailing) are ignored, except *directives*: comment lines of the form ``# @key value``
+that override defaults::
 
     # @name      my_map
     # @bounds    -2, -2, 14, 14      (xmin, ymin, xmax, ymax, m)
@@ -48,6 +50,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import tempfile
 from pathlib import Path
 
@@ -66,6 +69,15 @@ BOUNDS_MARGIN = 1.0
 """Free margin kept around text-file cylinders when the default bounds must grow (m)."""
 
 _DIRECTIVES = ("name", "bounds", "start", "goal", "goal_radius", "height", "radius")
+_SEPARATOR = re.compile(r"\s*,\s*|\s+")
+"""Between the numbers of a line: a comma (with any spaces around it) or a run of spaces/tabs."""
+_HEADERS = (("x", "y"), ("x", "y", "radius"), ("x", "y", "r"))
+"""Column headers a first cylinder line may hold instead of numbers (skipped, any case)."""
+
+
+def _fields(text: str) -> list[str]:
+    """The comma- or whitespace-separated fields of ``text`` (``'1,,2'`` keeps its empty field)."""
+    return _SEPARATOR.split(text.strip())
 
 
 def atomic_write(path: str | os.PathLike[str], data: bytes) -> None:
@@ -98,13 +110,13 @@ def _check_start_goal(where: str, x: float, y: float, r: float, start: np.ndarra
 
 
 def _numbers(where: str, text: str, n: int, what: str) -> tuple[float, ...]:
-    parts = [p.strip() for p in text.split(",")]
     try:
-        vals = tuple(float(p) for p in parts)
+        vals = tuple(float(p) for p in _fields(text))
     except ValueError:
         vals = ()
     if len(vals) != n:
-        raise WorldFileError(f"{where}: {what}: expected {n} comma-separated numbers, got {text!r}")
+        raise WorldFileError(f"{where}: {what}: expected {n} number{'s' if n > 1 else ''} "
+                             f"(comma- or space-separated), got {text!r}")
     if not all(math.isfinite(v) for v in vals):
         raise WorldFileError(f"{where}: {what}: numbers must be finite, got {text!r}")
     return vals
@@ -115,6 +127,7 @@ def _load_text(path: Path, clearance: float) -> World:
     meta: dict[str, object] = {}
     meta_line: dict[str, int] = {}  # the line of each directive, for errors
     rows: list[tuple[int, str]] = []
+    first_row = True  # a column header may stand in the first non-comment line only
     try:
         lines = path.read_text(encoding="utf-8").splitlines()
     except UnicodeDecodeError as err:
@@ -125,8 +138,7 @@ def _load_text(path: Path, clearance: float) -> World:
         if line.startswith("#"):
             body = line[1:].strip()
             if body.startswith("@"):
-                key, _, value = body[1:].partition(" ")
-                value = value.strip()
+                key, value = [*re.split(r"\s+", body[1:], maxsplit=1), ""][:2]
                 if key not in _DIRECTIVES:
                     raise WorldFileError(f"{where}: unknown directive '@{key}' (known: "
                                          f"{', '.join('@' + k for k in _DIRECTIVES)})")
@@ -140,7 +152,10 @@ def _load_text(path: Path, clearance: float) -> World:
             continue
         line = line.split("#", 1)[0].strip()
         if line:
-            rows.append((lineno, line))
+            header = first_row and tuple(f.lower() for f in _fields(line)) in _HEADERS
+            first_row = False
+            if not header:
+                rows.append((lineno, line))
     start = np.array(meta.get("start", d.start), dtype=np.float64)
     goal = np.array(meta.get("goal", d.goal), dtype=np.float64)
     radius = float(meta.get("radius", d.radius))  # type: ignore[arg-type]
@@ -151,9 +166,8 @@ def _load_text(path: Path, clearance: float) -> World:
     cyl = np.zeros((len(rows), 4))
     for k, (lineno, line) in enumerate(rows):
         where = f"{path}:{lineno}"
-        parts = [p.strip() for p in line.split(",")]
         try:
-            vals = [float(p) for p in parts]
+            vals = [float(p) for p in _fields(line)]
         except ValueError:
             vals = []
         if len(vals) not in (2, 3):
