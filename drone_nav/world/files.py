@@ -127,7 +127,6 @@ def _load_text(path: Path, clearance: float) -> World:
     meta: dict[str, object] = {}
     meta_line: dict[str, int] = {}  # the line of each directive, for errors
     rows: list[tuple[int, str]] = []
-    first_row = True  # a column header may stand in the first non-comment line only
     try:
         lines = path.read_text(encoding="utf-8").splitlines()
     except UnicodeDecodeError as err:
@@ -152,10 +151,9 @@ def _load_text(path: Path, clearance: float) -> World:
             continue
         line = line.split("#", 1)[0].strip()
         if line:
-            header = first_row and tuple(f.lower() for f in _fields(line)) in _HEADERS
-            first_row = False
-            if not header:
-                rows.append((lineno, line))
+            rows.append((lineno, line))
+    if rows and tuple(f.lower() for f in _fields(rows[0][1])) in _HEADERS:  # a header in the first line only
+        rows.pop(0)
     start = np.array(meta.get("start", d.start), dtype=np.float64)
     goal = np.array(meta.get("goal", d.goal), dtype=np.float64)
     radius = float(meta.get("radius", d.radius))  # type: ignore[arg-type]
