@@ -6,6 +6,7 @@ Examples::
     python -m drone_nav.eval --checkpoint CKPT --layout maps/forest.txt --plot fig12.png --video flight.mp4
     python -m drone_nav.eval --baseline pid --suite eval/suites/paper     # a directory of world files
     python -m drone_nav.eval --checkpoint CKPT --baseline pid --suite random:0,lattice:3
+  python -m drone_nav.eval --checkpoint A.pt --ensemble B.pt C.pt --suite eval/suites/handmade  # mean of 3 policies
 
 Worlds: ``--layout FILE`` (plain ``x,y[,radius]`` text, default start (0, 0), goal (10, 10), height
 1 m; or the JSON form), ``--style S --world-seed K``, ``--suite`` (a directory of world files, or
@@ -87,6 +88,12 @@ class EvalArgs:
 
     checkpoint: Path | None = None
     """Policy checkpoint (.pt) written by drone_nav.train."""
+    ensemble: tuple[Path, ...] = ()
+    """More checkpoints that fly with --checkpoint as one pilot: each step every policy acts on the same observation
+    and the drone flies the mean (--ensemble-reduce) of their actions. They must observe and command alike (same
+    rays, guide, command scale, drone); the task flown is --checkpoint's."""
+    ensemble_reduce: Literal["mean", "median"] = "mean"
+    """How --ensemble combines the actions, element-wise."""
     baseline: Literal["pid", "expert"] | None = None
     """Also (or only) fly a classical pilot: pid = planner + PID tracker (the paper's baseline), expert = the
     privileged map-aware cost-to-go expert (the DAgger teacher)."""
@@ -156,6 +163,8 @@ def _parse(argv: Sequence[str] | None) -> EvalArgs:
                     args=sys.argv[1:] if argv is None else list(argv))
     if args.checkpoint is None and args.baseline is None:
         raise UsageError("--checkpoint", "give --checkpoint and/or --baseline pid|expert")
+    if args.ensemble and args.checkpoint is None:
+        raise UsageError("--ensemble", "needs --checkpoint (the first policy of the ensemble)")
     if args.episodes < 1:
         raise UsageError("--episodes", f"must be >= 1, got {args.episodes}")
     if not (math.isfinite(args.hold) and args.hold >= 0.0):
@@ -378,17 +387,31 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     meta: dict[str, Any] = {}
     if args.checkpoint is not None:
         from drone_nav.rl.checkpoint import CheckpointError, fits, load_checkpoint
-        from drone_nav.rl.policy import PolicyPilot
+        from drone_nav.rl.policy import EnsembleError, EnsemblePilot, PolicyPilot
+        from drone_nav.usage import UsageError
 
-        try:
-            state = load_checkpoint(args.checkpoint)
-            with fits(args.checkpoint):
-                policy = PolicyPilot.from_state(state, str(args.checkpoint))
-                taught = state["config"].get("imitation") is not None  # DAgger from the expert
-        except CheckpointError as err:
-            raise CheckpointError(f"--checkpoint: {err}") from err
+        members, taught = [], []
+        for flag, path in [("--checkpoint", args.checkpoint)] + [("--ensemble", p) for p in args.ensemble]:
+            try:
+                state = load_checkpoint(path)
+                with fits(path):
+                    members.append(PolicyPilot.from_state(state, str(path)))
+                    taught.append(state["config"].get("imitation") is not None)  # DAgger from the expert
+            except CheckpointError as err:
+                raise CheckpointError(f"{flag}: {err}") from err
+        if args.ensemble:
+            try:
+                policy = EnsemblePilot(members, args.ensemble_reduce)
+            except EnsembleError as err:
+                raise UsageError("--ensemble", str(err)) from err
+            meta["ensemble"] = {"checkpoints": [str(p) for p in (args.checkpoint, *args.ensemble)],
+                                "reduce": args.ensemble_reduce}
+        else:
+            policy = members[0]
         pilots["policy"] = policy
-        titles["policy"] = pilot_title("policy", imitation=taught)
+        titles["policy"] = pilot_title("policy", imitation=all(taught))
+        if args.ensemble:
+            titles["policy"] = f"{titles['policy']}, {args.ensemble_reduce} of {len(members)}"
         env_cfg = policy.env_cfg.for_evaluation()  # from the world's start, whatever training did
         drone_cfg = policy.drone_cfg  # every pilot flies the drone the policy was trained on
         fallback = policy.world

@@ -8,18 +8,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from conftest import tiny_preset
+from conftest import one_line_refusal, tiny_preset
 
 from drone_nav.analysis import accel_time_bound
 from drone_nav.baseline import BaselinePilot, carrot
 from drone_nav.config.baseline import BaselineConfig
 from drone_nav.config.env import EnvConfig
 from drone_nav.envs.core import NavCore
+from drone_nav.eval import cli as eval_cli
 from drone_nav.eval import main as eval_main
 from drone_nav.flights import fly, summarize
 from drone_nav.mintime import airframe_jerk, min_time_trajectory
 from drone_nav.rl.checkpoint import CheckpointError
-from drone_nav.rl.policy import PolicyPilot, export_onnx, export_program
+from drone_nav.rl.policy import EnsembleError, EnsemblePilot, PolicyPilot, export_onnx, export_program
 from drone_nav.train import main as train_main
 from drone_nav.world import default_world
 
@@ -327,3 +328,48 @@ def test_plot_labels_each_pilot_by_what_it_is(checkpoint: Path, tmp_path: Path, 
     assert "PID baseline 2.5 m/s" in trajectories and "policy" not in " ".join(trajectories)
     assert "baseline: PID baseline 2.5 m/s" in capsys.readouterr().out  # the table says it too
     assert pilot_title("policy", imitation=True) == "DAgger-trained policy"
+
+
+@pytest.fixture(scope="module")
+def other_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A second tiny policy of the same kind (another seed): different weights, same observations."""
+    d = tmp_path_factory.mktemp("run2")
+    (d / "tiny.toml").write_text(TINY)
+    train_main(["--preset-file", str(d / "tiny.toml"), "--run-dir", str(d / "run"), "--seed", "7", "--no-progress"])
+    return d / "run" / "checkpoints" / "latest.pt"
+
+
+def test_ensemble_flies_the_mean_or_median_of_its_members(checkpoint: Path, other_checkpoint: Path,
+                                                          tmp_path: Path) -> None:
+    a, b = PolicyPilot.from_checkpoint(checkpoint), PolicyPilot.from_checkpoint(other_checkpoint)
+    obs = np.random.default_rng(1).normal(0.0, 3.0, (64, a.env_cfg.obs_dim)).astype(np.float32)
+    act_a, act_b = a.act(obs), b.act(obs)
+    assert np.abs(act_a - act_b).max() > 1e-3  # two different policies
+    np.testing.assert_allclose(EnsemblePilot([a, b]).act(obs), (act_a + act_b) / 2, atol=1e-12)
+    np.testing.assert_allclose(EnsemblePilot([a, b, a], reduce="median").act(obs), act_a, atol=1e-12)
+    # Through the CLI: a policy in an ensemble with itself flies exactly as it does alone; with another, not.
+    alone, pair, mixed = (eval_main(["--checkpoint", str(checkpoint), *extra, "--episodes", "2", "--max-steps", "60",
+                                     "--json", str(tmp_path / f"{i}.json")])["pilots"]["policy"]
+                          for i, extra in enumerate([[], ["--ensemble", str(checkpoint)],
+                                                     ["--ensemble", str(other_checkpoint)]]))
+    assert pair["worlds"] == alone["worlds"]
+    assert mixed["worlds"][0]["mean_speed_mps"] != alone["worlds"][0]["mean_speed_mps"]
+    doc = json.loads((tmp_path / "2.json").read_text())
+    assert doc["meta"]["ensemble"] == {"checkpoints": [str(checkpoint), str(other_checkpoint)], "reduce": "mean"}
+
+
+def test_ensemble_refuses_policies_that_observe_differently(checkpoint: Path, tmp_path: Path,
+                                                            capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / "rays.toml").write_text(TINY.replace("[env]\n", "[env]\nobs_mode = \"ranger\"\nn_rays = 8\n"))
+    train_main(["--preset-file", str(tmp_path / "rays.toml"), "--run-dir", str(tmp_path / "run"), "--no-progress"])
+    rays = tmp_path / "run" / "checkpoints" / "latest.pt"
+    with pytest.raises(EnsembleError, match=r"latest\.pt observes or commands differently .*env\.obs_mode.*n_rays"):
+        EnsemblePilot([PolicyPilot.from_checkpoint(checkpoint), PolicyPilot.from_checkpoint(rays)])
+    with pytest.raises(EnsembleError, match="at least 2"):
+        EnsemblePilot([PolicyPilot.from_checkpoint(checkpoint)])
+    line = one_line_refusal(capsys, lambda: eval_cli(["--checkpoint", str(checkpoint), "--ensemble", str(rays),
+                                                      "--episodes", "1"]), "drone_nav.eval")
+    assert "--ensemble" in line and "env.obs_mode" in line
+    line = one_line_refusal(capsys, lambda: eval_cli(["--ensemble", str(rays), "--baseline", "pid"]),
+                            "drone_nav.eval")
+    assert "--ensemble" in line and "needs --checkpoint" in line

@@ -1,7 +1,8 @@
 """A trained policy outside training: load a checkpoint, act deterministically, export for onboard use.
 
 :class:`PolicyPilot` flies a checkpoint in :func:`drone_nav.flights.fly` (the eval CLI) with TorchRL's
-deterministic exploration (the mean action; the critic and optimiser are not loaded).
+deterministic exploration (the mean action; the critic and optimiser are not loaded); :class:`EnsemblePilot` flies
+the mean (or median) of several such policies' actions.
 :class:`DeterministicPolicy` is the same map as one plain ``nn.Module`` with the observation
 normalisation folded in, ``obs (B, obs_dim) float32 -> action (B, 2) in [-1, 1]``, which
 :func:`export_onnx` (``python -m drone_nav.export``) and :func:`export_program` write out.
@@ -10,12 +11,13 @@ normalisation folded in, ``obs (B, obs_dim) float32 -> action (B, 2) in [-1, 1]`
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import logging
 import os
 import warnings
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -117,6 +119,75 @@ class PolicyPilot:
         """The mean-action map as one module (normalisation folded in), for export."""
         mlp = self.actor[0].module[0]
         return DeterministicPolicy(mlp, self.loc, self.scale, self.ppo_cfg.distribution == "tanh_normal").eval()
+
+
+class EnsembleError(ValueError):
+    """The policies cannot fly as one ensemble: they observe or command differently (names the difference)."""
+
+
+POLICY_INTERFACE = ("obs_mode", "n_rays", "ray_range", "ray_inflate", "ray_history", "history_stride", "obs_guide",
+                    "obs_movers", "geodesic_margin", "geodesic_weight", "max_command_speed")
+"""The :class:`EnvConfig` fields that decide what a policy observes (its layout, ray geometry, the guide's field)
+and what its action means (the command scale): policies fly as one ensemble only where these agree. The rest
+(episode length, starts, rewards, randomisation) is the task, not the policy."""
+if not set(POLICY_INTERFACE) <= {f.name for f in dataclasses.fields(EnvConfig)}:  # pragma: no cover
+    raise ImportError(f"POLICY_INTERFACE names no EnvConfig field: "
+                      f"{sorted(set(POLICY_INTERFACE) - {f.name for f in dataclasses.fields(EnvConfig)})}")
+
+
+def _differences(a: object, b: object, prefix: str = "") -> list[str]:
+    """Dotted names of the dataclass fields where ``a`` and ``b`` differ (nested configs recursed)."""
+    if not (dataclasses.is_dataclass(a) and dataclasses.is_dataclass(b)) or type(a) is not type(b):
+        return [] if a == b else [prefix.rstrip(".") or "<config>"]
+    out: list[str] = []
+    for f in dataclasses.fields(a):
+        out += _differences(getattr(a, f.name), getattr(b, f.name), f"{prefix}{f.name}.")
+    return out
+
+
+class EnsemblePilot:
+    """Several trained policies flying as one: each step every member acts on the same raw observation (through
+    its own standardisation) and the drone flies the element-wise mean (``reduce="mean"``) or median of their
+    deterministic actions. The members must observe and command the same way: equal :data:`POLICY_INTERFACE`
+    fields and an equal drone (the controller envelope that tracks the commands); otherwise :class:`EnsembleError`
+    names the first member that differs and the fields. ``env_cfg`` (the task flown), ``drone_cfg`` and ``world``
+    are the first member's, so the ensemble stands wherever a :class:`PolicyPilot` does in
+    :func:`drone_nav.flights.fly` and the eval CLI.
+
+    The mean of two policies that pass a post on opposite sides flies into it; the ensemble pays off where the
+    members agree on the way and differ in the details (measured in train/README.md)."""
+
+    def __init__(self, members: Sequence[PolicyPilot], reduce: Literal["mean", "median"] = "mean") -> None:
+        if len(members) < 2:
+            raise EnsembleError(f"an ensemble needs at least 2 policies, got {len(members)}")
+        if reduce not in ("mean", "median"):
+            raise EnsembleError(f"reduce must be 'mean' or 'median', got {reduce!r}")
+        first = members[0]
+        for m in members[1:]:
+            diff = [f"env.{k}" for k in POLICY_INTERFACE if getattr(m.env_cfg, k) != getattr(first.env_cfg, k)]
+            diff += [f"drone.{d}" for d in _differences(first.drone_cfg, m.drone_cfg)]
+            if diff:
+                shown = ", ".join(diff[:4]) + (f" (+{len(diff) - 4} more)" if len(diff) > 4 else "")
+                raise EnsembleError(f"{m.source} observes or commands differently from {first.source}: {shown}")
+        self.members = list(members)
+        self.reduce = reduce
+        self.env_cfg = first.env_cfg
+        self.drone_cfg = first.drone_cfg
+        self.world = first.world
+        self.source = " + ".join(m.source for m in members)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Actions (N, 2) in [-1, 1]: the members' deterministic actions for raw observations (N, obs_dim),
+        reduced element-wise."""
+        actions = np.stack([m.act(obs) for m in self.members])
+        return actions.mean(axis=0) if self.reduce == "mean" else np.median(actions, axis=0)
+
+    def reset(self, core: object, ids: np.ndarray) -> None:
+        """Stateless members: nothing to do."""
+
+    def __call__(self, core: object, obs: np.ndarray) -> np.ndarray:
+        """Actions for :func:`drone_nav.flights.fly`."""
+        return self.act(obs)
 
 
 @contextlib.contextmanager
