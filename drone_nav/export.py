@@ -22,17 +22,18 @@ import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 import tyro
 
 if TYPE_CHECKING:
-    from drone_nav.rl.policy import PolicyPilot
+    from drone_nav.rl.policy import EnsemblePilot, PolicyPilot
 
 HELP = """Export a checkpoint's policy as ONNX (torch.export-based exporter) and check it with onnxruntime.
 
   python -m drone_nav.export runs/X/checkpoints/best.pt policy.onnx
+  python -m drone_nav.export A.pt ensemble.onnx --ensemble B.pt C.pt   # the mean of 3 policies, one model
 
 The model maps raw observations (batch, obs_dim) float32 to actions (batch, 2) in [-1, 1]
 (the normalisation is folded in). Bad input is refused in one line, exit status 2.
@@ -53,6 +54,11 @@ class ExportArgs:
     """Checkpoint (.pt) written by drone_nav.train (e.g. runs/X/checkpoints/best.pt)."""
     output: tyro.conf.Positional[Path]
     """Where to write the ONNX model (.onnx); written only after the parity check passes."""
+    ensemble: tuple[Path, ...] = ()
+    """More checkpoints exported with CHECKPOINT as one model that outputs the mean (--ensemble-reduce) of their
+    actions, as ``python -m drone_nav.eval --ensemble`` flies them."""
+    ensemble_reduce: Literal["mean", "median"] = "mean"
+    """How --ensemble combines the actions, element-wise."""
     samples: int = 1024
     """Random observations of the onnxruntime-vs-PyTorch parity check, count."""
     tolerance: float = 1e-5
@@ -77,7 +83,8 @@ class ExportReport:
     """The accepted bound on it."""
 
 
-def parity(pilot: PolicyPilot, onnx_path: str | os.PathLike[str], samples: int = 1024, seed: int = 0) -> float:
+def parity(pilot: PolicyPilot | EnsemblePilot, onnx_path: str | os.PathLike[str], samples: int = 1024,
+           seed: int = 0) -> float:
     """Largest |action| difference between onnxruntime running ``onnx_path`` and ``pilot``'s PyTorch actor,
     over ``samples`` observations spread around the training distribution (loc + 3 scale N(0, 1) per entry)."""
     import onnxruntime as ort
@@ -91,18 +98,21 @@ def parity(pilot: PolicyPilot, onnx_path: str | os.PathLike[str], samples: int =
 
 
 def export(checkpoint: str | os.PathLike[str], output: str | os.PathLike[str], samples: int = 1024,
-           tolerance: float = 1e-5, seed: int = 0) -> ExportReport:
-    """Export ``checkpoint``'s deterministic policy to ``output`` as ONNX, after an onnxruntime parity check.
+           tolerance: float = 1e-5, seed: int = 0, ensemble: Sequence[str | os.PathLike[str]] = (),
+           ensemble_reduce: Literal["mean", "median"] = "mean") -> ExportReport:
+    """Export ``checkpoint``'s deterministic policy to ``output`` as ONNX, after an onnxruntime parity check; with
+    ``ensemble`` checkpoints, one model of all of them (:class:`~drone_nav.rl.policy.EnsemblePilot`).
 
     Raises:
         UsageError: ``output`` cannot be written (its directory is missing or read-only, or it is a
             directory), or ``samples`` < 1, or ``tolerance`` not a finite number > 0.
-        CheckpointError: the checkpoint is missing, corrupt or does not fit its own config.
+        CheckpointError: a checkpoint is missing, corrupt or does not fit its own config.
+        UsageError: the ``ensemble`` policies observe or command differently from ``checkpoint``'s.
         ExportError: onnxscript/onnxruntime are missing, or the model disagrees with the actor by more than
             ``tolerance``. In every case ``output`` is left as it was.
     """
-    from drone_nav.rl.checkpoint import fits, load_checkpoint
-    from drone_nav.rl.policy import PolicyPilot, export_onnx
+    from drone_nav.rl.checkpoint import CheckpointError, fits, load_checkpoint
+    from drone_nav.rl.policy import EnsembleError, EnsemblePilot, PolicyPilot, export_onnx
     from drone_nav.usage import UsageError, check_output_file
 
     checkpoint, output = Path(checkpoint), Path(output)
@@ -117,9 +127,20 @@ def export(checkpoint: str | os.PathLike[str], output: str | os.PathLike[str], s
         except ImportError as err:
             raise ExportError(f"{module} is not installed (the 'export' extra: pip install -e \".[export]\")") \
                 from err
-    state = load_checkpoint(checkpoint)
-    with fits(checkpoint):
-        pilot = PolicyPilot.from_state(state, str(checkpoint))
+    members = []
+    for flag, path in [("CHECKPOINT", checkpoint)] + [("--ensemble", Path(p)) for p in ensemble]:
+        try:
+            state = load_checkpoint(path)
+            with fits(path):
+                members.append(PolicyPilot.from_state(state, str(path)))
+        except CheckpointError as err:
+            raise CheckpointError(f"{flag}: {err}") from err
+    pilot: PolicyPilot | EnsemblePilot = members[0]
+    if ensemble:
+        try:
+            pilot = EnsemblePilot(members, ensemble_reduce)
+        except EnsembleError as err:
+            raise UsageError("--ensemble", str(err)) from err
     fd, tmp = tempfile.mkstemp(prefix=f".{output.name}.", suffix=".tmp", dir=output.parent)
     os.close(fd)
     try:
@@ -142,7 +163,8 @@ def main(argv: Sequence[str] | None = None) -> ExportReport:
     """Parse the command line (``argv`` defaults to ``sys.argv[1:]``), export, and print what was written."""
     args = tyro.cli(ExportArgs, prog="python -m drone_nav.export", description=HELP,
                     args=sys.argv[1:] if argv is None else list(argv))
-    report = export(args.checkpoint, args.output, args.samples, args.tolerance, args.seed)
+    report = export(args.checkpoint, args.output, args.samples, args.tolerance, args.seed, args.ensemble,
+                    args.ensemble_reduce)
     print(f"wrote {report.path}: observation (batch, {report.obs_dim}) float32 -> action (batch, 2) in [-1, 1]")
     print(f"onnxruntime parity over {report.samples} observations: max |action difference| "
           f"{report.max_abs_diff:.2e} (tolerance {report.tolerance:g})")

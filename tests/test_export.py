@@ -9,11 +9,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 from conftest import one_line_refusal, tiny_preset
 
 import drone_nav.export as export_mod
 from drone_nav.export import ExportError, cli, export
-from drone_nav.rl.policy import PolicyPilot
+from drone_nav.rl.policy import EnsemblePilot, PolicyPilot
 from drone_nav.train import main as train_main
 
 REPO = Path(__file__).resolve().parent.parent
@@ -104,3 +105,31 @@ def test_parity_sees_a_model_that_is_not_the_policy(checkpoint: Path, tmp_path: 
     shifted = copy.copy(pilot)
     shifted.loc = pilot.loc + 0.5 * pilot.scale  # another normalisation folded in: another map
     assert parity(pilot, export_onnx(shifted, tmp_path / "other.onnx")) > 1e-3
+
+
+def test_an_ensemble_exports_as_one_model_of_the_mean_or_median(checkpoint: Path, tmp_path: Path) -> None:
+    """``--ensemble``: one ONNX model whose action is the element-wise mean (or median) of the policies' actions,
+    as ``drone_nav.eval --ensemble`` flies them."""
+    import onnxruntime as ort
+
+    others = []
+    for seed in (7, 11):
+        d = tmp_path / f"run{seed}"
+        d.mkdir()
+        (d / "tiny.toml").write_text(tiny_preset(epochs=1, total_frames=160, eval_episodes=2))
+        train_main(["--preset-file", str(d / "tiny.toml"), "--run-dir", str(d / "run"), "--seed", str(seed),
+                    "--no-progress"])
+        others.append(d / "run" / "checkpoints" / "latest.pt")
+    acts = [PolicyPilot.from_checkpoint(p) for p in (checkpoint, *others)]
+    obs = np.random.default_rng(2).normal(0.0, 5.0, (57, 4)).astype(np.float32)
+    each = np.stack([p.act(obs) for p in acts])
+    assert np.abs(each[0] - each[1]).max() > 1e-3 and np.abs(each[1] - each[2]).max() > 1e-3
+    for reduce, members, want in (("mean", others[:1], each[:2].mean(0)), ("median", others, np.median(each, 0))):
+        cli([str(checkpoint), str(tmp_path / f"{reduce}.onnx"), "--ensemble", *map(str, members),
+             "--ensemble-reduce", reduce])
+        got = ort.InferenceSession(str(tmp_path / f"{reduce}.onnx")).run(None, {"observation": obs})[0]
+        np.testing.assert_allclose(got, want, atol=1e-5)
+        assert np.abs(got - each[0]).max() > 1e-3  # not the first policy alone
+    with torch.no_grad():  # an even count's median is the mean of the middle two, as numpy's (and eval's)
+        even = EnsemblePilot(acts[:2], "median").deterministic_module()(torch.as_tensor(obs)).numpy()
+    np.testing.assert_allclose(even, np.median(each[:2], 0), atol=1e-6)

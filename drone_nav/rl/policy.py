@@ -175,6 +175,8 @@ class EnsemblePilot:
         self.drone_cfg = first.drone_cfg
         self.world = first.world
         self.source = " + ".join(m.source for m in members)
+        self.loc, self.scale = first.loc, first.scale
+        """The first member's observation statistics (where :func:`drone_nav.export.parity` samples)."""
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         """Actions (N, 2) in [-1, 1]: the members' deterministic actions for raw observations (N, obs_dim),
@@ -189,6 +191,29 @@ class EnsemblePilot:
         """Actions for :func:`drone_nav.flights.fly`."""
         return self.act(obs)
 
+    def deterministic_module(self) -> EnsembleModule:
+        """The ensemble's action map as one module (each member's normalisation folded in), for export."""
+        return EnsembleModule([m.deterministic_module() for m in self.members], self.reduce).eval()
+
+
+class EnsembleModule(nn.Module):
+    """``action = reduce(member(obs) for each member)`` element-wise over :class:`DeterministicPolicy` members:
+    what :class:`EnsemblePilot` flies, as one exportable module (the median of an even count is the mean of the
+    middle two, as numpy's)."""
+
+    def __init__(self, members: Sequence[nn.Module], reduce: Literal["mean", "median"]) -> None:
+        super().__init__()
+        self.members = nn.ModuleList(members)
+        self.reduce = reduce
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """obs (B, obs_dim) float32 -> action (B, 2)."""
+        actions = torch.stack([m(obs) for m in self.members])
+        if self.reduce == "mean":
+            return actions.mean(dim=0)
+        ordered, n = actions.sort(dim=0).values, len(self.members)
+        return ordered[n // 2] if n % 2 else (ordered[n // 2 - 1] + ordered[n // 2]) / 2
+
 
 @contextlib.contextmanager
 def _quiet_exporter() -> Iterator[None]:
@@ -201,7 +226,7 @@ def _quiet_exporter() -> Iterator[None]:
         yield
 
 
-def onnx_model_bytes(pilot: PolicyPilot) -> bytes:
+def onnx_model_bytes(pilot: PolicyPilot | EnsemblePilot) -> bytes:
     """The deterministic policy as a serialised ONNX model, from torch's ``torch.export``-based exporter
     (``torch.onnx.export(..., dynamo=True)``; needs ``onnxscript``, the ``export`` extra): input
     ``"observation"`` (batch, obs_dim) float32, raw (the normalisation is folded in), output ``"action"``
@@ -215,7 +240,7 @@ def onnx_model_bytes(pilot: PolicyPilot) -> bytes:
     return program.model_proto.SerializeToString()
 
 
-def export_onnx(pilot: PolicyPilot, path: str | os.PathLike[str]) -> Path:
+def export_onnx(pilot: PolicyPilot | EnsemblePilot, path: str | os.PathLike[str]) -> Path:
     """Write the deterministic policy as ONNX (:func:`onnx_model_bytes`) to ``path``, atomically (a temporary
     file in the same directory, then a rename: nothing half-written if anything fails)."""
     from drone_nav.world.files import atomic_write
@@ -225,7 +250,7 @@ def export_onnx(pilot: PolicyPilot, path: str | os.PathLike[str]) -> Path:
     return path
 
 
-def export_program(pilot: PolicyPilot, path: str | os.PathLike[str]) -> Path:
+def export_program(pilot: PolicyPilot | EnsemblePilot, path: str | os.PathLike[str]) -> Path:
     """Write the deterministic policy as a ``torch.export`` program (``.pt2``), atomically; run it with
     ``torch.export.load(path).module()(obs)`` (obs (B, obs_dim) float32, B dynamic)."""
     import io
