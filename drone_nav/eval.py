@@ -105,6 +105,12 @@ class EvalArgs:
     expert_guard: float | None = None
     """The trace law's look-ahead guard, s (``ExpertConfig.guard_horizon``; default 0, off): it slows where its own
     flight, predicted through the velocity loop, would come within 0.05 m of a post. Needs --expert-law trace."""
+    expert_guard_clearance: float | None = None
+    """Clearance beyond the footprint the guard's predicted flight must keep, m (``ExpertConfig.guard_clearance``;
+    default 0.05). Needs --expert-guard."""
+    expert_a_lat: float | None = None
+    """Lateral acceleration the expert's turn speed law allows, m/s^2 (``ExpertConfig.a_lat``; default 5; higher:
+    faster turns, less margin). Needs --baseline expert."""
     layout: Path | None = None
     """World file (.txt/.csv plain map, or .json)."""
     style: str | None = None
@@ -189,6 +195,15 @@ def _parse(argv: Sequence[str] | None) -> EvalArgs:
         raise UsageError("--expert-guard", "needs --baseline expert --expert-law trace")
     if args.expert_guard is not None and not (math.isfinite(args.expert_guard) and args.expert_guard >= 0.0):
         raise UsageError("--expert-guard", f"must be a finite time >= 0 s, got {args.expert_guard}")
+    if args.expert_guard_clearance is not None and not args.expert_guard:
+        raise UsageError("--expert-guard-clearance", "needs --expert-guard > 0 (the guard keeps the clearance)")
+    clearance = args.expert_guard_clearance
+    if clearance is not None and not (math.isfinite(clearance) and clearance >= 0.0):
+        raise UsageError("--expert-guard-clearance", f"must be a finite distance >= 0 m, got {clearance}")
+    if args.expert_a_lat is not None and args.baseline != "expert":
+        raise UsageError("--expert-a-lat", "needs --baseline expert")
+    if args.expert_a_lat is not None and not (math.isfinite(args.expert_a_lat) and args.expert_a_lat > 0.0):
+        raise UsageError("--expert-a-lat", f"must be a finite acceleration > 0 m/s^2, got {args.expert_a_lat}")
     if min(args.video_size) < 1:
         raise UsageError("--video-size", f"W and H must be >= 1 pixel, got {' '.join(map(str, args.video_size))}")
     if sum(x is not None for x in (args.layout, args.style, args.suite)) > 1:
@@ -423,7 +438,10 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
 
             bcfg = ExpertConfig(**({} if args.baseline_speed is None else {"speed": args.baseline_speed}),
                                 **({} if args.expert_law is None else {"law": args.expert_law}),
-                                **({} if args.expert_guard is None else {"guard_horizon": args.expert_guard}))
+                                **({} if args.expert_guard is None else {"guard_horizon": args.expert_guard}),
+                                **({} if args.expert_guard_clearance is None
+                                   else {"guard_clearance": args.expert_guard_clearance}),
+                                **({} if args.expert_a_lat is None else {"a_lat": args.expert_a_lat}))
             pilots["baseline"] = ExpertPilot(bcfg)
         else:
             bcfg = BaselineConfig() if args.baseline_speed is None else BaselineConfig(speed=args.baseline_speed)

@@ -185,6 +185,25 @@ def test_eval_expert_guard_flag_reaches_the_trace_law() -> None:
     assert guarded["worlds"][0]["success_rate"] == 1.0
 
 
+def test_eval_expert_guard_clearance_and_a_lat_flags_reach_the_trace_law() -> None:
+    """``--expert-guard-clearance`` widens what the guard keeps from the posts (the hand-made rotated grid: least
+    clearance 0.07 m at the default 0.05, 0.18 m at 0.15); ``--expert-a-lat`` turns faster (the chicane: 7.4 s at
+    5 m/s^2, 6.2 s at 7). Both recorded in the metadata."""
+    suite = Path(__file__).parents[1] / "eval" / "suites" / "handmade"
+    base = ["--baseline", "expert", "--expert-law", "trace", "--baseline-speed", "8", "--expert-guard", "1.2",
+            "--episodes", "2"]
+    grid = ["--layout", str(suite / "hm-rotated-grid.json")]
+    narrow, wide = eval_main([*base, *grid]), eval_main([*base, *grid, "--expert-guard-clearance", "0.15"])
+    assert wide["meta"]["baseline"]["guard_clearance"] == 0.15 and narrow["meta"]["baseline"]["guard_clearance"] == 0.05
+    assert narrow["worlds"][0]["success_rate"] == wide["worlds"][0]["success_rate"] == 1.0
+    assert wide["worlds"][0]["min_clearance_m"] > narrow["worlds"][0]["min_clearance_m"] + 0.05
+    chicane = ["--layout", str(suite / "hm-chicane.json")]
+    slow, fast = eval_main([*base, *chicane]), eval_main([*base, *chicane, "--expert-a-lat", "7"])
+    assert fast["meta"]["baseline"]["a_lat"] == 7.0 and slow["meta"]["baseline"]["a_lat"] == 5.0
+    assert slow["worlds"][0]["success_rate"] == fast["worlds"][0]["success_rate"] == 1.0
+    assert fast["worlds"][0]["mean_time_to_goal_s"] < slow["worlds"][0]["mean_time_to_goal_s"] - 0.5
+
+
 def test_eval_min_time_reference_lies_between_the_accel_bound_and_the_flight(tmp_path: Path) -> None:
     layout = tmp_path / "map.txt"
     layout.write_text("4, 6\n6.5, 4.5, 0.4\n")

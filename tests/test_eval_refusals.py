@@ -43,6 +43,11 @@ def _wall(path: Path) -> Path:
     (["--expert-law", "mintime"], "--expert-law"),   # the pilot here is the PID baseline
     (["--expert-guard", "1"], "--expert-guard"),     # the guard is the expert's trace law's
     (["--baseline", "expert", "--expert-law", "trace", "--expert-guard", "nan"], "--expert-guard"),
+    (["--baseline", "expert", "--expert-law", "trace", "--expert-guard-clearance", "0.1"], "--expert-guard-clearance"),
+    (["--baseline", "expert", "--expert-law", "trace", "--expert-guard", "1", "--expert-guard-clearance", "-0.1"],
+     "--expert-guard-clearance"),
+    (["--expert-a-lat", "6"], "--expert-a-lat"),     # the PID baseline has no turn law
+    (["--baseline", "expert", "--expert-a-lat", "0"], "--expert-a-lat"),
     (["--video", "v.mp4", "--video-size", "0", "0"], "--video-size"),
     (["--video", "v.mp4", "--video-size", "100000", "100000"], "--video-size"),
     (["--video", "v.mp4", "--video-size", "1281", "720"], "--video-size"),   # the offscreen buffer is 1280 x 720
