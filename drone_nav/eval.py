@@ -401,32 +401,21 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     fallback = default_world()
     meta: dict[str, Any] = {}
     if args.checkpoint is not None:
-        from drone_nav.rl.checkpoint import CheckpointError, fits, load_checkpoint
-        from drone_nav.rl.policy import EnsembleError, EnsemblePilot, PolicyPilot
+        from drone_nav.rl.policy import EnsembleError, load_pilot
         from drone_nav.usage import UsageError
 
-        members, taught = [], []
-        for flag, path in [("--checkpoint", args.checkpoint)] + [("--ensemble", p) for p in args.ensemble]:
-            try:
-                state = load_checkpoint(path)
-                with fits(path):
-                    members.append(PolicyPilot.from_state(state, str(path)))
-                    taught.append(state["config"].get("imitation") is not None)  # DAgger from the expert
-            except CheckpointError as err:
-                raise CheckpointError(f"{flag}: {err}") from err
+        try:
+            policy, configs = load_pilot(args.checkpoint, args.ensemble, args.ensemble_reduce)
+        except EnsembleError as err:
+            raise UsageError("--ensemble", str(err)) from err
+        taught = [c.get("imitation") is not None for c in configs]  # DAgger from the expert
         if args.ensemble:
-            try:
-                policy = EnsemblePilot(members, args.ensemble_reduce)
-            except EnsembleError as err:
-                raise UsageError("--ensemble", str(err)) from err
             meta["ensemble"] = {"checkpoints": [str(p) for p in (args.checkpoint, *args.ensemble)],
                                 "reduce": args.ensemble_reduce}
-        else:
-            policy = members[0]
         pilots["policy"] = policy
         titles["policy"] = pilot_title("policy", imitation=all(taught))
         if args.ensemble:
-            titles["policy"] = f"{titles['policy']}, {args.ensemble_reduce} of {len(members)}"
+            titles["policy"] = f"{titles['policy']}, {args.ensemble_reduce} of {len(configs)}"
         env_cfg = policy.env_cfg.for_evaluation()  # from the world's start, whatever training did
         drone_cfg = policy.drone_cfg  # every pilot flies the drone the policy was trained on
         fallback = policy.world

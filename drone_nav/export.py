@@ -111,8 +111,7 @@ def export(checkpoint: str | os.PathLike[str], output: str | os.PathLike[str], s
         ExportError: onnxscript/onnxruntime are missing, or the model disagrees with the actor by more than
             ``tolerance``. In every case ``output`` is left as it was.
     """
-    from drone_nav.rl.checkpoint import CheckpointError, fits, load_checkpoint
-    from drone_nav.rl.policy import EnsembleError, EnsemblePilot, PolicyPilot, export_onnx
+    from drone_nav.rl.policy import EnsembleError, export_onnx, load_pilot
     from drone_nav.usage import UsageError, check_output_file
 
     checkpoint, output = Path(checkpoint), Path(output)
@@ -127,20 +126,10 @@ def export(checkpoint: str | os.PathLike[str], output: str | os.PathLike[str], s
         except ImportError as err:
             raise ExportError(f"{module} is not installed (the 'export' extra: pip install -e \".[export]\")") \
                 from err
-    members = []
-    for flag, path in [("CHECKPOINT", checkpoint)] + [("--ensemble", Path(p)) for p in ensemble]:
-        try:
-            state = load_checkpoint(path)
-            with fits(path):
-                members.append(PolicyPilot.from_state(state, str(path)))
-        except CheckpointError as err:
-            raise CheckpointError(f"{flag}: {err}") from err
-    pilot: PolicyPilot | EnsemblePilot = members[0]
-    if ensemble:
-        try:
-            pilot = EnsemblePilot(members, ensemble_reduce)
-        except EnsembleError as err:
-            raise UsageError("--ensemble", str(err)) from err
+    try:
+        pilot, _ = load_pilot(checkpoint, ensemble, ensemble_reduce, flag="CHECKPOINT")
+    except EnsembleError as err:
+        raise UsageError("--ensemble", str(err)) from err
     fd, tmp = tempfile.mkstemp(prefix=f".{output.name}.", suffix=".tmp", dir=output.parent)
     os.close(fd)
     try:

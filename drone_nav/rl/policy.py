@@ -30,7 +30,7 @@ from drone_nav.config import DroneConfig
 from drone_nav.config.env import EnvConfig
 from drone_nav.config.ppo import PPOConfig
 from drone_nav.config.preset import drone_config_from_dict, env_config_from_dict
-from drone_nav.rl.checkpoint import load_checkpoint, world_from_description
+from drone_nav.rl.checkpoint import CheckpointError, fits, load_checkpoint, world_from_description
 from drone_nav.rl.models import ACTION_DIM, make_actor
 from drone_nav.rl.ppo import RunningStats, quiet_logger
 from drone_nav.world.layout import World
@@ -194,6 +194,29 @@ class EnsemblePilot:
     def deterministic_module(self) -> EnsembleModule:
         """The ensemble's action map as one module (each member's normalisation folded in), for export."""
         return EnsembleModule([m.deterministic_module() for m in self.members], self.reduce).eval()
+
+
+def load_pilot(checkpoint: str | os.PathLike[str], ensemble: Sequence[str | os.PathLike[str]] = (),
+               reduce: Literal["mean", "median"] = "mean", flag: str = "--checkpoint",
+               ) -> tuple[PolicyPilot | EnsemblePilot, list[dict[str, Any]]]:
+    """``checkpoint``'s policy or, with ``ensemble`` checkpoints, all of them as one :class:`EnsemblePilot`; and
+    each checkpoint's run config, in that order (what the eval and export CLIs fly or write).
+
+    Raises:
+        CheckpointError: a checkpoint is missing, corrupt or does not fit its own config, its message prefixed by
+            ``flag`` (``checkpoint``) or ``--ensemble`` (the others).
+        EnsembleError: the policies observe or command differently.
+    """
+    members, configs = [], []
+    for name, path in [(flag, checkpoint)] + [("--ensemble", p) for p in ensemble]:
+        try:
+            state = load_checkpoint(path)
+            with fits(path):
+                members.append(PolicyPilot.from_state(state, str(path)))
+        except CheckpointError as err:
+            raise CheckpointError(f"{name}: {err}") from err
+        configs.append(state["config"])
+    return (EnsemblePilot(members, reduce) if ensemble else members[0]), configs
 
 
 class EnsembleModule(nn.Module):
