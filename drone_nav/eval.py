@@ -425,12 +425,9 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             from drone_nav.config.expert import ExpertConfig
             from drone_nav.expert import ExpertPilot
 
-            bcfg = ExpertConfig(**({} if args.baseline_speed is None else {"speed": args.baseline_speed}),
-                                **({} if args.expert_law is None else {"law": args.expert_law}),
-                                **({} if args.expert_guard is None else {"guard_horizon": args.expert_guard}),
-                                **({} if args.expert_guard_clearance is None
-                                   else {"guard_clearance": args.expert_guard_clearance}),
-                                **({} if args.expert_a_lat is None else {"a_lat": args.expert_a_lat}))
+            flags = {"speed": args.baseline_speed, "law": args.expert_law, "guard_horizon": args.expert_guard,
+                     "guard_clearance": args.expert_guard_clearance, "a_lat": args.expert_a_lat}
+            bcfg = ExpertConfig(**{field: value for field, value in flags.items() if value is not None})
             pilots["baseline"] = ExpertPilot(bcfg)
         else:
             bcfg = BaselineConfig() if args.baseline_speed is None else BaselineConfig(speed=args.baseline_speed)
