@@ -181,7 +181,7 @@ def test_dagger_weighs_up_the_labels_taken_near_a_mover(monkeypatch: pytest.Monk
     from drone_nav.rl import imitation
     from drone_nav.rl.models import make_actor
 
-    w = imitation.mover_weights(torch.tensor([0.0, 0.25, 1.0, 3.0, math.inf]), 4.0, 1.0)
+    w = imitation.gap_weights(torch.tensor([0.0, 0.25, 1.0, 3.0, math.inf]), 4.0, 1.0)
     torch.testing.assert_close(w, torch.tensor([5.0, 4.0, 1.0, 1.0, 1.0]))
     for bad in ({"mover_weight": -1.0}, {"mover_gap": 0.0}):
         with pytest.raises(ConfigError, match=next(iter(bad))):

@@ -234,6 +234,15 @@ class ImitationConfig:
     teacher's evasions there are what the student must copy (0: off)."""
     mover_gap: float = 1.0
     """Gap from a mover below which ``mover_weight`` starts to count, m."""
+    clutter_weight: float = 0.0
+    """Extra weight of the labels taken close to any cylinder (static or moving): a sample counts
+    1 + clutter_weight * max(0, 1 - clearance / clutter_gap) in the fit (times its other factors), clearance the
+    drone's footprint-to-surface distance to the nearest cylinder when the label was taken (1 beyond
+    ``clutter_gap``, 1 + clutter_weight in contact). Threading a post field whose C-space gaps are ~0.6 m
+    passes within ~0.3 m of a post on either side; such states are a small share of the aggregate, and the
+    student's error there is what strikes the posts (0: off)."""
+    clutter_gap: float = 0.5
+    """Clearance below which ``clutter_weight`` starts to count, m."""
     final_fit_steps: int = 0
     """After the last round's fit, this many more gradient steps on all the labels gathered, with the learning
     rate annealed from ``lr`` to 0 (cosine): the rounds' constant rate leaves the student where its last
@@ -245,8 +254,8 @@ class ImitationConfig:
         base.in_range(self, "beta0", 0.0, 1.0)
         base.in_range(self, "beta_decay", 0.0, 1.0)
         base.positive(self, "lr", "ppo_std")
-        base.non_negative(self, "dodge_weight", "mover_weight")
-        base.positive(self, "mover_gap")
+        base.non_negative(self, "dodge_weight", "mover_weight", "clutter_weight")
+        base.positive(self, "mover_gap", "clutter_gap")
         if not (isinstance(self.final_fit_steps, int) and self.final_fit_steps >= 0):
             raise base.ConfigError(self, "final_fit_steps", f"needs an integer >= 0, got {self.final_fit_steps!r}")
         if self.critic_warmup < 0:

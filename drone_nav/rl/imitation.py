@@ -53,10 +53,10 @@ def dodge_weights(obs: torch.Tensor, act: torch.Tensor, dodge_weight: float) -> 
     return 1.0 + dodge_weight * (1.0 - cos.clamp(-1.0, 1.0)) / 2.0
 
 
-def mover_weights(gap: torch.Tensor, mover_weight: float, mover_gap: float) -> torch.Tensor:
-    """(M,) label weights 1 + mover_weight * max(0, 1 - gap / mover_gap), ``gap`` (M,) m the footprint-to-surface
-    distance to the nearest mover when each label was taken (inf: no mover)."""
-    return 1.0 + mover_weight * (1.0 - gap / mover_gap).clamp(0.0, 1.0)
+def gap_weights(gap: torch.Tensor, weight: float, within: float) -> torch.Tensor:
+    """(M,) label weights 1 + weight * max(0, 1 - gap / within), ``gap`` (M,) m the footprint-to-surface distance
+    to the nearest mover (``mover_weight``) or cylinder (``clutter_weight``) when each label was taken (inf: none)."""
+    return 1.0 + weight * (1.0 - gap / within).clamp(0.0, 1.0)
 
 
 def _fit(net: torch.nn.Module, opt: torch.optim.Optimizer, x: torch.Tensor, y: torch.Tensor, w: torch.Tensor | None,
@@ -105,8 +105,8 @@ def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, i
     cap = min(icfg.max_samples, icfg.iterations * icfg.steps_per_iteration * n)
     buf_obs = torch.zeros((cap, d))  # standardised observations (the standardisation is fixed after round 0)
     buf_act = torch.zeros((cap, 2))
-    buf_w = torch.ones(cap)  # per-label weight (dodge_weight, mover_weight)
-    weighted = icfg.dodge_weight > 0 or icfg.mover_weight > 0
+    buf_w = torch.ones(cap)  # per-label weight (dodge_weight, mover_weight, clutter_weight)
+    weighted = icfg.dodge_weight > 0 or icfg.mover_weight > 0 or icfg.clutter_weight > 0
     size = head = 0
     loc, scale = torch.zeros(d), torch.ones(d)
     log = DaggerLog()
@@ -121,13 +121,15 @@ def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, i
         pilot = PolicyPilot(actor, loc, scale, env_cfg, ppo_cfg)
         outcomes: list[int] = []
         cylinders: list[int] = []  # of the ended episodes' worlds
-        rows_obs, rows_act, rows_gap = [], [], []
+        rows_obs, rows_act, rows_gap, rows_clear = [], [], [], []
         for _ in range(icfg.steps_per_iteration):
             label = expert(core, obs)
             rows_obs.append(obs.copy())
             rows_act.append(label)
             if icfg.mover_weight > 0:
                 rows_gap.append(core.mover_gap())
+            if icfg.clutter_weight > 0:
+                rows_clear.append(core.clearance())
             if beta >= 1.0:
                 action = label
             else:
@@ -143,6 +145,7 @@ def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, i
         new_obs = torch.as_tensor(np.concatenate(rows_obs), dtype=torch.float32)
         new_act = torch.as_tensor(np.concatenate(rows_act), dtype=torch.float32)
         gaps = np.concatenate(rows_gap) if rows_gap else None  # (M,) m, with mover_weight
+        clears = np.concatenate(rows_clear) if rows_clear else None  # (M,) m, with clutter_weight
         if k == 0 and stats is not None:  # standardisation from the expert's own flights, then fixed
             stats.update(new_obs.double())
             loc, scale = stats.loc_scale()
@@ -154,7 +157,10 @@ def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, i
             if icfg.dodge_weight > 0:
                 w = w * dodge_weights(new_obs, new_act, icfg.dodge_weight)
             if gaps is not None:
-                w = w * mover_weights(torch.as_tensor(gaps, dtype=torch.float32), icfg.mover_weight, icfg.mover_gap)
+                w = w * gap_weights(torch.as_tensor(gaps, dtype=torch.float32), icfg.mover_weight, icfg.mover_gap)
+            if clears is not None:
+                w = w * gap_weights(torch.as_tensor(clears, dtype=torch.float32), icfg.clutter_weight,
+                                    icfg.clutter_gap)
             buf_w[idx] = w
         head = (head + m) % cap
         size = min(size + m, cap)
@@ -183,6 +189,8 @@ def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, i
             "collect_s": round(t_collect, 3), "fit_s": round(t_fit, 3)}
         if gaps is not None:  # the round's share of labels that mover_weight weighs up
             row["near_mover"] = float(np.mean(gaps < icfg.mover_gap))
+        if clears is not None:  # the share that clutter_weight weighs up
+            row["near_clutter"] = float(np.mean(clears < icfg.clutter_gap))
         if eval_core is not None and (last or (icfg.eval_every and (k + 1) % icfg.eval_every == 0)):
             ev: EvalResult = evaluate(eval_core, PolicyPilot(actor, loc, scale, env_cfg, ppo_cfg),
                                       seed=ppo_cfg.eval_seed)
