@@ -21,7 +21,6 @@ the flag (exit status 2).
 from __future__ import annotations
 
 import json
-import math
 import os
 import sys
 from collections.abc import Sequence
@@ -163,7 +162,7 @@ def _parse(argv: Sequence[str] | None) -> EvalArgs:
     Raises:
         UsageError: naming the flag whose value cannot work (one line, before anything is built).
     """
-    from drone_nav.usage import UsageError, check_output_file
+    from drone_nav.usage import UsageError, check_number, check_output_file
 
     args = tyro.cli(EvalArgs, prog="python -m drone_nav.eval", description=HELP,
                     args=sys.argv[1:] if argv is None else list(argv))
@@ -173,37 +172,28 @@ def _parse(argv: Sequence[str] | None) -> EvalArgs:
         raise UsageError("--ensemble", "needs --checkpoint (the first policy of the ensemble)")
     if args.episodes < 1:
         raise UsageError("--episodes", f"must be >= 1, got {args.episodes}")
-    if not (math.isfinite(args.hold) and args.hold >= 0.0):
-        raise UsageError("--hold", f"must be >= 0 s, got {args.hold}")
+    check_number("--hold", args.hold, ">= 0 s")
     if args.moving < 0:
         raise UsageError("--moving", f"must be >= 0 cylinders, got {args.moving}")
-    if not (math.isfinite(args.moving_speed) and args.moving_speed >= 0.0):
-        raise UsageError("--moving-speed", f"must be a finite speed >= 0 m/s, got {args.moving_speed}")
-    if args.start_noise is not None and not (math.isfinite(args.start_noise) and args.start_noise >= 0.0):
-        raise UsageError("--start-noise", f"must be a finite distance >= 0 m, got {args.start_noise}")
+    check_number("--moving-speed", args.moving_speed, "a finite speed >= 0 m/s")
+    check_number("--start-noise", args.start_noise, "a finite distance >= 0 m")
     if args.max_steps is not None and args.max_steps < 1:
         raise UsageError("--max-steps", f"must be >= 1 control step, got {args.max_steps}")
-    if args.latency is not None and not (math.isfinite(args.latency) and 0.0 <= args.latency <= 1.0):
-        raise UsageError("--latency", f"must be in [0, 1] s, got {args.latency}")
-    if args.baseline_speed is not None and not (math.isfinite(args.baseline_speed) and args.baseline_speed > 0.0):
-        raise UsageError("--baseline-speed", f"must be a finite speed > 0 m/s, got {args.baseline_speed}")
+    check_number("--latency", args.latency, "in [0, 1] s", high=1.0)
+    check_number("--baseline-speed", args.baseline_speed, "a finite speed > 0 m/s", above=True)
     if args.baseline_speed is not None and args.baseline is None:
         raise UsageError("--baseline-speed", "needs --baseline pid or --baseline expert")
     if args.expert_law is not None and args.baseline != "expert":
         raise UsageError("--expert-law", "needs --baseline expert")
     if args.expert_guard is not None and (args.baseline != "expert" or args.expert_law != "trace"):
         raise UsageError("--expert-guard", "needs --baseline expert --expert-law trace")
-    if args.expert_guard is not None and not (math.isfinite(args.expert_guard) and args.expert_guard >= 0.0):
-        raise UsageError("--expert-guard", f"must be a finite time >= 0 s, got {args.expert_guard}")
+    check_number("--expert-guard", args.expert_guard, "a finite time >= 0 s")
     if args.expert_guard_clearance is not None and not args.expert_guard:
         raise UsageError("--expert-guard-clearance", "needs --expert-guard > 0 (the guard keeps the clearance)")
-    clearance = args.expert_guard_clearance
-    if clearance is not None and not (math.isfinite(clearance) and clearance >= 0.0):
-        raise UsageError("--expert-guard-clearance", f"must be a finite distance >= 0 m, got {clearance}")
+    check_number("--expert-guard-clearance", args.expert_guard_clearance, "a finite distance >= 0 m")
     if args.expert_a_lat is not None and args.baseline != "expert":
         raise UsageError("--expert-a-lat", "needs --baseline expert")
-    if args.expert_a_lat is not None and not (math.isfinite(args.expert_a_lat) and args.expert_a_lat > 0.0):
-        raise UsageError("--expert-a-lat", f"must be a finite acceleration > 0 m/s^2, got {args.expert_a_lat}")
+    check_number("--expert-a-lat", args.expert_a_lat, "a finite acceleration > 0 m/s^2", above=True)
     if min(args.video_size) < 1:
         raise UsageError("--video-size", f"W and H must be >= 1 pixel, got {' '.join(map(str, args.video_size))}")
     if sum(x is not None for x in (args.layout, args.style, args.suite)) > 1:

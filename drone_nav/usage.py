@@ -7,6 +7,7 @@ status argparse uses for usage errors), never a traceback. Checks that need no s
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 import tempfile
@@ -24,6 +25,16 @@ class UsageError(ValueError):
         self.flag = flag
         self.reason = reason
         super().__init__(f"{flag}: {reason}")
+
+
+def check_number(flag: str, value: float | None, need: str, *, low: float = 0.0, high: float = math.inf,
+                 above: bool = False) -> None:
+    """Raise ``UsageError(flag, "must be <need>, got <value>")`` unless ``value`` is None (the flag unset) or a finite
+    number in [``low``, ``high``] (``low`` itself refused when ``above``): NaN and infinities are refused too."""
+    if value is None:
+        return
+    if not (math.isfinite(value) and (value > low if above else value >= low) and value <= high):
+        raise UsageError(flag, f"must be {need}, got {value}")
 
 
 def one_line(err: BaseException) -> str:

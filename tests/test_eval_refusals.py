@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -283,3 +284,15 @@ def test_eval_and_train_help_share_one_style_with_units(capsys: pytest.CaptureFi
     for flag, unit in units.items():
         assert unit in _option_help(ev, flag), (flag, _option_help(ev, flag))
     assert "(default: 640 480)" in _option_help(ev, "--video-size")
+
+
+def test_check_number_refuses_nan_inf_and_the_open_or_closed_bounds() -> None:
+    from drone_nav.usage import UsageError, check_number
+
+    check_number("--x", None, "anything")                     # unset: nothing to check
+    check_number("--x", 0.0, ">= 0")                          # closed low bound
+    check_number("--x", 1.0, "in [0, 1]", high=1.0)           # closed high bound
+    for value, kw in ((float("nan"), {}), (float("inf"), {}), (-1e-9, {}), (0.0, {"above": True}),
+                      (1.0 + 1e-9, {"high": 1.0}), (float("-inf"), {"low": -math.inf})):
+        with pytest.raises(UsageError, match=r"^--x: must be a test, got"):
+            check_number("--x", value, "a test", **kw)
