@@ -1,5 +1,6 @@
 """Where a DAgger student departs from its teacher: the command error along the student's own flights, by the
-gap to the nearest moving cylinder, and what each failed episode ran into.
+gap to the nearest moving cylinder (or, ``--by clearance``, to the nearest cylinder of any kind), and what each
+failed episode ran into.
 
 The student (a checkpoint trained with ``[imitation]``) flies every world of the suite (movers placed as
 ``drone_nav.eval --suite S --moving M --moving-speed V --seed K`` places them); at every control step its
@@ -10,6 +11,8 @@ was the nearest obstacle (the drone's footprint edge to the cylinder surface) at
 
     python eval/imitation_gap.py --checkpoint runs/X/checkpoints/best.pt --suite eval/suites/heldout \\
         --moving 4 --moving-speed 2 --episodes 5 --seed 0 --json gap.json
+    python eval/imitation_gap.py --checkpoint runs/X/checkpoints/best.pt --suite eval/suites/handmade \
+        --moving 0 --by clearance     # close to the posts, static worlds
 """
 
 from __future__ import annotations
@@ -31,14 +34,18 @@ from drone_nav.rl.checkpoint import CheckpointError, load_checkpoint
 from drone_nav.rl.policy import PolicyPilot
 
 BANDS_M = (0.0, 0.25, 0.5, 1.0, 2.0, float("inf"))
-"""Edges of the mover-gap bands, m (the last band also holds the steps of worlds without movers)."""
+"""Edges of the gap bands, m (by mover gap, the last band also holds the steps of worlds without movers)."""
+BY = ("mover", "clearance")
+"""What the bands measure: the footprint-to-surface gap to the nearest mover, or to the nearest cylinder."""
 
 
 def imitation_gap(state: dict[str, Any], worlds: list[Any], episodes: int, seed: int,
-                  student: Pilot | None = None) -> dict[str, Any]:
+                  student: Pilot | None = None, by: str = "mover") -> dict[str, Any]:
     """Fly ``episodes`` per world under the checkpoint ``state``'s student (or ``student``, e.g. another pilot
-    on the checkpoint's drone and observation), labelled by its teacher; the per-band command error and the
-    outcomes (see the module docstring)."""
+    on the checkpoint's drone and observation), labelled by its teacher; the command error per band of ``by``
+    (``BY``) and the outcomes (see the module docstring)."""
+    if by not in BY:
+        raise ValueError(f"--by: {by!r} is not one of {', '.join(BY)}")
     if not state["config"].get("imitation"):
         raise ValueError("the checkpoint has no [imitation] table: no teacher to compare the student with")
     pilot = PolicyPilot.from_state(state)
@@ -57,7 +64,8 @@ def imitation_gap(state: dict[str, Any], worlds: list[Any], episodes: int, seed:
         live = np.ones(episodes, dtype=bool)
         while live.any():
             label, act = teacher(core, obs), flyer(core, obs)
-            band = np.clip(np.searchsorted(BANDS_M, core.mover_gap(), side="right") - 1, 0, nb - 1)
+            gap = core.mover_gap() if by == "mover" else core.clearance()
+            band = np.clip(np.searchsorted(BANDS_M, gap, side="right") - 1, 0, nb - 1)
             err = ((label - act) ** 2).sum(axis=1) * vmax**2
             np.add.at(sq, band[live], err[live])
             np.add.at(steps, band[live], 1)
@@ -74,7 +82,7 @@ def imitation_gap(state: dict[str, Any], worlds: list[Any], episodes: int, seed:
     bands = [{"gap_m": [BANDS_M[j], BANDS_M[j + 1]], "steps": int(steps[j]),
               "share": float(steps[j] / max(steps.sum(), 1)),
               "rms_command_error_mps": float(np.sqrt(sq[j] / steps[j])) if steps[j] else None} for j in range(nb)]
-    return {"episodes": len(worlds) * episodes, "outcomes": outcome, "bands": bands}
+    return {"episodes": len(worlds) * episodes, "by": by, "outcomes": outcome, "bands": bands}
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -85,6 +93,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--moving-speed", type=float, default=2.0)
     ap.add_argument("--episodes", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--by", choices=BY, default="mover",
+                    help="band the steps by the gap to the nearest mover, or to the nearest cylinder of any kind")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args(argv)
     if args.episodes < 1:
@@ -92,12 +102,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     try:
         state = load_checkpoint(args.checkpoint)
         res = imitation_gap(state, suite_worlds(args.suite, args.moving, args.moving_speed, args.seed),
-                            args.episodes, args.seed)
+                            args.episodes, args.seed, by=args.by)
     except (ValueError, OSError, CheckpointError) as err:  # UsageError and ConfigError are ValueErrors
         ap.error(str(err))
     res.update(checkpoint=str(args.checkpoint), suite=args.suite, moving=args.moving,
                moving_speed_mps=args.moving_speed, seed=args.seed)
-    print(f"{'gap to the nearest mover, m':<30}{'steps':>8}{'share':>8}{'RMS command error, m/s':>25}")
+    what = "mover" if args.by == "mover" else "cylinder"
+    print(f"{f'gap to the nearest {what}, m':<30}{'steps':>8}{'share':>8}{'RMS command error, m/s':>25}")
     for b in res["bands"]:
         lo, hi = b["gap_m"]
         rms = "-" if b["rms_command_error_mps"] is None else f"{b['rms_command_error_mps']:.3f}"

@@ -68,6 +68,20 @@ def test_bands_outcomes_and_the_teacher_as_its_own_student(student: dict) -> Non
     assert 2.0 < still["bands"][-1]["rms_command_error_mps"] <= 5.0 * np.sqrt(2) + 1e-9  # the teacher's 5 m/s
 
 
+def test_by_clearance_bands_the_steps_by_the_nearest_cylinder_of_any_kind(student: dict) -> None:
+    gap = _gap()
+    post = _world([]).replace(cylinders=np.array([[2.5, 0.0, 0.4, 3.0]]))  # a post 2.5 m east of the start
+    by_mover = gap.imitation_gap(student, [post], 2, 0, student=_East())
+    assert [b["steps"] for b in by_mover["bands"][:-1]] == [0, 0, 0, 0]  # no movers: all in the far band
+    near = gap.imitation_gap(student, [post], 2, 0, student=_East(), by="clearance")
+    assert near["by"] == "clearance" and near["outcomes"] == by_mover["outcomes"]
+    steps = [b["steps"] for b in near["bands"]]
+    assert sum(steps) == sum(b["steps"] for b in by_mover["bands"])  # the same steps, banded otherwise
+    assert all(s > 0 for s in steps[:4])  # flying east into it, the drone passes through every band to contact
+    with pytest.raises(ValueError, match="--by"):
+        gap.imitation_gap(student, [post], 1, 0, by="wall")
+
+
 def test_collisions_are_told_apart_by_what_the_drone_ran_into(student: dict) -> None:
     gap = _gap()
     head_on = _world([(4.0, 0.0, 0.4, 3.0, -3.0, 0.0)])  # a mover flying at the hovering drone
