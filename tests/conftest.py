@@ -84,6 +84,39 @@ eval_episodes = {eval_episodes}
 """
 
 
+def weighted_dagger_round(world: object, monkeypatch: pytest.MonkeyPatch, **weights: float) -> tuple[object, dict]:
+    """One tiny DAgger round (4 drones x 100 steps, 8 rays, the trace teacher at 5 m/s) on ``world`` with the
+    ImitationConfig label ``weights`` given (e.g. ``mover_weight=4.0, mover_gap=1.5``): the (400,) weight tensor
+    handed to the fit (None when unweighted) and the round's logged row."""
+    import torch
+    from torchrl.data import Bounded
+
+    from drone_nav.config.env import EnvConfig
+    from drone_nav.config.expert import ExpertConfig, ImitationConfig
+    from drone_nav.config.ppo import PPOConfig
+    from drone_nav.rl import imitation
+    from drone_nav.rl.models import make_actor
+
+    seen: list[torch.Tensor | None] = []
+    fit = imitation._fit
+
+    def spy(net, opt, x, y, w, *args, **kwargs):  # type: ignore[no-untyped-def]
+        seen.append(None if w is None else w.clone())
+        return fit(net, opt, x, y, w, *args, **kwargs)
+
+    monkeypatch.setattr(imitation, "_fit", spy)
+    env_cfg = EnvConfig(obs_mode="ranger", n_rays=8, max_episode_steps=150)
+    ppo_cfg = PPOConfig(num_envs=4, frames_per_batch=400, minibatch_size=200, total_frames=400, seed=1)
+    torch.manual_seed(0)
+    actor = make_actor(ppo_cfg, env_cfg.obs_dim, Bounded(low=-1.0, high=1.0, shape=(2,), dtype=torch.float32))
+    icfg = ImitationConfig(iterations=1, steps_per_iteration=100, fit_steps=2, minibatch_size=64, eval_every=0,
+                           **weights)
+    row = imitation.dagger(world, env_cfg, ppo_cfg, icfg, ExpertConfig(speed=5.0, law="trace"), actor, None,
+                           progress=False).rounds[-1]
+    (w,) = seen
+    return w, row
+
+
 @pytest.fixture(scope="session")
 def offscreen_gl() -> None:
     """Skip the test when this machine has no OpenGL backend for offscreen rendering at all (probed on an empty

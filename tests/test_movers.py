@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import weighted_dagger_round
 
 from drone_nav import task
 from drone_nav.baseline import BaselinePilot
@@ -173,13 +174,10 @@ def test_dagger_weighs_up_the_labels_taken_near_a_mover(monkeypatch: pytest.Monk
     """ImitationConfig.mover_weight: the labels fitted carry 1 + w * max(0, 1 - gap / mover_gap), gap the
     drone's distance to the nearest mover when the label was taken; the round logs the share near a mover."""
     import torch
-    from torchrl.data import Bounded
 
     from drone_nav.config import ConfigError
-    from drone_nav.config.expert import ExpertConfig, ImitationConfig
-    from drone_nav.config.ppo import PPOConfig
+    from drone_nav.config.expert import ImitationConfig
     from drone_nav.rl import imitation
-    from drone_nav.rl.models import make_actor
 
     w = imitation.gap_weights(torch.tensor([0.0, 0.25, 1.0, 3.0, math.inf]), 4.0, 1.0)
     torch.testing.assert_close(w, torch.tensor([5.0, 4.0, 1.0, 1.0, 1.0]))
@@ -187,25 +185,9 @@ def test_dagger_weighs_up_the_labels_taken_near_a_mover(monkeypatch: pytest.Monk
         with pytest.raises(ConfigError, match=next(iter(bad))):
             ImitationConfig(**bad)
 
-    seen: list[torch.Tensor | None] = []
-    fit = imitation._fit
-
-    def spy(net, opt, x, y, w, *args, **kwargs):  # type: ignore[no-untyped-def]
-        seen.append(None if w is None else w.clone())
-        return fit(net, opt, x, y, w, *args, **kwargs)
-
-    monkeypatch.setattr(imitation, "_fit", spy)
     # Two movers crossing the start's way at 1.5 m/s: the drones meet them within the round.
     world = _world([(3.0, 3.0, 0.4, 3.0, -1.5, 1.5), (5.0, 2.0, 0.4, 3.0, -1.5, 0.0)])
-    env_cfg = EnvConfig(obs_mode="ranger", n_rays=8, max_episode_steps=150)
-    ppo_cfg = PPOConfig(num_envs=4, frames_per_batch=400, minibatch_size=200, total_frames=400, seed=1)
-    torch.manual_seed(0)
-    actor = make_actor(ppo_cfg, env_cfg.obs_dim, Bounded(low=-1.0, high=1.0, shape=(2,), dtype=torch.float32))
-    icfg = ImitationConfig(iterations=1, steps_per_iteration=100, fit_steps=2, minibatch_size=64, eval_every=0,
-                           mover_weight=4.0, mover_gap=1.5)
-    row = imitation.dagger(world, env_cfg, ppo_cfg, icfg, ExpertConfig(speed=5.0, law="trace"), actor, None,
-                           progress=False).rounds[-1]
-    (weights,) = seen
+    weights, row = weighted_dagger_round(world, monkeypatch, mover_weight=4.0, mover_gap=1.5)
     assert weights is not None and weights.shape == (400,)
     near = float((weights > 1.0).float().mean())
     assert 0.0 < near < 1.0 and near == pytest.approx(row["near_mover"], abs=1.5 / 400)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from conftest import weighted_dagger_round
 
 from drone_nav.config import ConfigError
 from drone_nav.config.expert import ImitationConfig
@@ -67,45 +68,24 @@ def test_dagger_weighs_up_the_labels_taken_close_to_a_cylinder(monkeypatch: pyte
     """ImitationConfig.clutter_weight: every label fitted carries 1 + w * max(0, 1 - clearance / clutter_gap),
     clearance the drone's footprint-to-surface distance to the nearest cylinder when the label was taken; the
     round logs the share within clutter_gap."""
-    from torchrl.data import Bounded
-
-    from drone_nav.config.env import EnvConfig
-    from drone_nav.config.expert import ExpertConfig
-    from drone_nav.config.ppo import PPOConfig
-    from drone_nav.rl import imitation
-    from drone_nav.rl.models import make_actor
     from drone_nav.world import World
 
     for bad in ({"clutter_weight": -1.0}, {"clutter_gap": 0.0}):
         with pytest.raises(ConfigError, match=next(iter(bad))):
             ImitationConfig(**bad)
-    seen: list[torch.Tensor | None] = []
     clear: list[np.ndarray] = []
-    fit, clearance = imitation._fit, NavCore.clearance
-
-    def spy_fit(net, opt, x, y, w, *args, **kwargs):  # type: ignore[no-untyped-def]
-        seen.append(None if w is None else w.clone())
-        return fit(net, opt, x, y, w, *args, **kwargs)
+    clearance = NavCore.clearance
 
     def spy_clear(self: NavCore) -> np.ndarray:
         clear.append(clearance(self))
         return clear[-1]
 
-    monkeypatch.setattr(imitation, "_fit", spy_fit)
     monkeypatch.setattr(NavCore, "clearance", spy_clear)
     # A row of posts across the diagonal the teacher flies: it threads the 1.2 m gaps, close to the posts.
     posts = np.array([[x, 8.0 - x, 0.15, 3.0] for x in np.arange(0.0, 8.1, 1.2)])
     world = World(name="posts", bounds=np.array([-5.0, -5.0, 15.0, 15.0]), start=np.array([0.0, 0.0, 1.0]),
                   goal=np.array([10.0, 10.0, 1.0]), goal_radius=0.5, cylinders=posts)
-    env_cfg = EnvConfig(obs_mode="ranger", n_rays=8, max_episode_steps=150)
-    ppo_cfg = PPOConfig(num_envs=4, frames_per_batch=400, minibatch_size=200, total_frames=400, seed=1)
-    torch.manual_seed(0)
-    actor = make_actor(ppo_cfg, env_cfg.obs_dim, Bounded(low=-1.0, high=1.0, shape=(2,), dtype=torch.float32))
-    icfg = ImitationConfig(iterations=1, steps_per_iteration=100, fit_steps=2, minibatch_size=64, eval_every=0,
-                           clutter_weight=3.0, clutter_gap=0.8)
-    row = imitation.dagger(world, env_cfg, ppo_cfg, icfg, ExpertConfig(speed=5.0, law="trace"), actor, None,
-                           progress=False).rounds[-1]
-    (weights,) = seen
+    weights, row = weighted_dagger_round(world, monkeypatch, clutter_weight=3.0, clutter_gap=0.8)
     assert weights is not None and weights.shape == (400,) and len(clear) == 100
     gaps = np.concatenate(clear)
     expect = 1.0 + 3.0 * np.clip(1.0 - gaps / 0.8, 0.0, 1.0)
