@@ -11,7 +11,7 @@ was the nearest obstacle (the drone's footprint edge to the cylinder surface) at
 
     python eval/imitation_gap.py --checkpoint runs/X/checkpoints/best.pt --suite eval/suites/heldout \\
         --moving 4 --moving-speed 2 --episodes 5 --seed 0 --json gap.json
-    python eval/imitation_gap.py --checkpoint runs/X/checkpoints/best.pt --suite eval/suites/handmade \
+    python eval/imitation_gap.py --checkpoint runs/X/checkpoints/best.pt --suite eval/suites/handmade \\
         --moving 0 --by clearance     # close to the posts, static worlds
 """
 

@@ -239,9 +239,9 @@ class ImitationConfig:
     1 + clutter_weight * max(0, 1 - clearance / clutter_gap) in the fit (times its other factors), clearance the
     drone's footprint-to-surface distance to the nearest cylinder when the label was taken (1 beyond
     ``clutter_gap``, 1 + clutter_weight in contact). Threading a post field whose C-space gaps are ~0.6 m
-    passes within ~0.3 m of a post on either side; such states are a small share of the aggregate, and the
-    student's error there is what strikes the posts (0: off; ``clutter_weight = 3`` beside ``generalist_wide.toml``,
-    one seed, flew the hand-made suite at 65.0 % against 71.7 %: train/README.md)."""
+    passes within ~0.3 m of a post on either side, and such states are a small share of the aggregate (0: off).
+    Measured once, ``clutter_weight = 3`` beside ``generalist_wide.toml``: the student followed its teacher
+    17-19 % closer near cylinders and still flew the hand-made suite at 65.0 % against 71.7 % (train/README.md)."""
     clutter_gap: float = 0.5
     """Clearance below which ``clutter_weight`` starts to count, m."""
     final_fit_steps: int = 0
