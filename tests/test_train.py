@@ -203,6 +203,34 @@ def test_init_from_starts_a_new_run_from_trained_weights(tiny: Path, tmp_path: P
               "--obs-mode", "ranger", "--init-from", str(first / "checkpoints" / "latest.pt")])
 
 
+def test_anchor_after_init_from_is_the_fine_tuned_policy(tmp_path: Path) -> None:
+    """Fine-tuning with ``anchor_coef`` (train/generalist_wide_finetune.toml): the anchor is the actor loaded by
+    --init-from, not the fresh initialisation it replaced."""
+    from drone_nav.config.preset import env_config_from_dict
+    from drone_nav.rl.loop import make_learner
+    from drone_nav.rl.models import mean_net
+
+    first, tuned = tmp_path / "first", tmp_path / "tuned"
+    plain, anchored = tmp_path / "plain.toml", tmp_path / "anchored.toml"
+    plain.write_text(tiny_preset(epochs=4) + "lr = 0.003\n")
+    anchored.write_text(tiny_preset(epochs=4) + "lr = 0.003\nanchor_coef = 5.0\nseed = 7\n")
+    main(["--preset-file", str(plain), "--run-dir", str(first), "--no-progress"])
+    src = load_checkpoint(first / "checkpoints" / "latest.pt")
+    main(["--preset-file", str(anchored), "--run-dir", str(tuned), "--no-progress",
+          "--init-from", str(first / "checkpoints" / "latest.pt")])
+    got = load_checkpoint(tuned / "checkpoints" / "latest.pt")
+    learner = make_learner(PPOConfig.from_dict(src["config"]["ppo"]),
+                           env_config_from_dict(src["config"]["env"]).obs_dim)
+    learner.actor.load_state_dict(src["actor"])
+    trained = {k: v.clone() for k, v in mean_net(learner.actor).state_dict().items()}
+    assert set(got["anchor"]) == set(trained)
+    for k, v in trained.items():
+        assert torch.equal(got["anchor"][k], v), k
+    # ...and PPO moved the actor off it (the anchor is a pull, not a freeze).
+    learner.actor.load_state_dict(got["actor"])
+    assert any(not torch.equal(w, trained[k]) for k, w in mean_net(learner.actor).state_dict().items())
+
+
 def test_corrupt_checkpoint_is_refused(tiny: Path, tmp_path: Path) -> None:
     run = tmp_path / "run"
     main(["--preset-file", str(tiny), "--run-dir", str(run), "--no-progress", "--total-frames", "160"])
