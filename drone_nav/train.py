@@ -22,7 +22,7 @@ import tyro
 
 from drone_nav.config import AirframeConfig, ConfigError, DroneConfig
 from drone_nav.config.ppo import PPOConfig
-from drone_nav.config.preset import load_preset
+from drone_nav.config.preset import PRESET_DIR, load_preset
 from drone_nav.config.world import ALL_STYLES
 from drone_nav.envs.sources import MixedWorlds, world_source
 from drone_nav.rl import routecheck
@@ -36,10 +36,6 @@ from drone_nav.world.layout import World, WorldError
 
 __all__ = ["PRESET_DIR", "TrainArgs", "TrainingStoppedError", "check_args", "cli", "main", "resolve_config", "train"]
 
-PRESET_DIR = Path(__file__).resolve().parent.parent / "train"
-"""Where ``--preset NAME`` finds ``NAME.toml``."""
-
-
 @dataclass
 class TrainArgs:
     """Command line of ``python -m drone_nav.train``; unset overrides keep the preset's value."""
@@ -47,7 +43,7 @@ class TrainArgs:
     preset: Literal["fast", "paper"] = "fast"
     """Preset in train/: 'fast' (quickest wall-clock solve on 2 CPU cores) or 'paper' (Table 2)."""
     preset_file: Path | None = None
-    """A preset TOML file instead of --preset (sections [ppo], [env]; see train/README.md)."""
+    """A preset TOML file instead of --preset (sections [ppo], [env]; `base` builds on another; train/README.md)."""
     world_style: str | None = None
     """Generate the training world in this style: one of Figure 2 (random, corridor, gaps, lattice, cluster,
     two_clusters) or beyond it (structures, switchbacks; docs/worlds.md)."""
