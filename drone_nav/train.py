@@ -92,6 +92,9 @@ class TrainArgs:
     allow_unsolvable: bool = False
     """Train even when the world has no collision-free path from start to goal for the drone's footprint
     (refused by default: every episode could only time out or collide)."""
+    print_config: bool = False
+    """Print the resolved run config (JSON: the preset over its ``base`` presets, with the options given) and
+    exit, training nothing and writing nothing."""
 
 
 RESUME_FIXED = ("preset", "preset_file", "world_style", "world_seed", "world_file", "obs_mode", "num_envs", "seed",
@@ -212,17 +215,8 @@ def train(args: TrainArgs) -> dict[str, Any]:
     if args.resume is not None:  # a route check's move of its practised run, if it was cut short
         routecheck.finish_promotion(args.resume)
     check_args(args)
-    ckpt = None
-    if args.resume is not None:
-        run_dir = args.resume
-        ckpt = load_checkpoint(run_dir / "checkpoints" / "latest.pt")
-        config = ckpt["config"]
-        _budget_overrides(args, config["ppo"])
-    else:
-        config = resolve_config(args)
-        if args.init_from is not None:
-            config["init_from"] = str(args.init_from)
-        run_dir = args.run_dir or new_run_dir()
+    config, ckpt = _run_config(args)
+    run_dir = args.resume if args.resume is not None else args.run_dir or new_run_dir()
     try:
         world = world_source(config["world_source"])
     except WorldError as err:
@@ -239,6 +233,19 @@ def train(args: TrainArgs) -> dict[str, Any]:
     return routecheck.train(config, world, RunDir(run_dir), ckpt, opts)
 
 
+def _run_config(args: TrainArgs) -> tuple[dict[str, Any], dict[str, Any] | None]:
+    """The run config a (checked) command line trains, and the checkpoint it resumes (None for a new run)."""
+    if args.resume is not None:
+        ckpt = load_checkpoint(args.resume / "checkpoints" / "latest.pt")
+        config = ckpt["config"]
+        _budget_overrides(args, config["ppo"])
+        return config, ckpt
+    config = resolve_config(args)
+    if args.init_from is not None:
+        config["init_from"] = str(args.init_from)
+    return config, None
+
+
 def _backend_description(args: TrainArgs) -> dict[str, Any]:
     if args.backend == "local":
         return {"kind": "local"}
@@ -247,9 +254,15 @@ def _backend_description(args: TrainArgs) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
-    """CLI entry point (``argv`` defaults to ``sys.argv[1:]``); returns the run summary."""
+    """CLI entry point (``argv`` defaults to ``sys.argv[1:]``); returns the run summary (the resolved run config
+    with ``--print-config``)."""
     args = tyro.cli(TrainArgs, args=sys.argv[1:] if argv is None else argv,
                     description=__doc__.splitlines()[0])
+    if args.print_config:
+        check_args(args)
+        config, _ = _run_config(args)
+        print(json.dumps(config, indent=2))
+        return config
     try:
         summary = train(args)
     except TrainingStoppedError as err:

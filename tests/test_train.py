@@ -374,3 +374,16 @@ def test_frames_after_solve_stops_the_run_that_long_past_the_solve(tmp_path: Pat
 def test_an_impossible_solve_extension_is_refused(fields: dict, match: str) -> None:
     with pytest.raises(ConfigError, match=match):
         PPOConfig(**fields)
+
+
+def test_print_config_resolves_a_variant_preset_and_writes_nothing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    """``--print-config``: the run config a variant (``base = "fast"`` + one key) trains, options applied; no run."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "v.toml").write_text('base = "fast"\n[ppo]\ngamma = 0.98\n')
+    cfg = main(["--preset-file", "v.toml", "--print-config", "--seed", "3"])
+    assert json.loads(capsys.readouterr().out) == cfg
+    fast = resolve_config(TrainArgs(seed=3))
+    assert cfg["ppo"]["gamma"] == 0.98 and cfg["ppo"]["seed"] == 3
+    assert {**cfg["ppo"], "gamma": fast["ppo"]["gamma"]} == fast["ppo"] and cfg["env"] == fast["env"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["v.toml"]  # no runs/ directory
