@@ -49,6 +49,9 @@ def test_smoke_run_writes_outputs(tiny: Path, tmp_path: Path) -> None:
     assert ck["iteration"] == 2 and ck["frames"] == 320 and ck["config"]["ppo"]["frames_per_batch"] == 160
     assert (run / "checkpoints" / "best.pt").exists()
     assert list((run / "tb").glob("events.out.tfevents.*"))  # TensorBoard scalars
+    shown = main(["--resume", str(run), "--print-config", "--total-frames", "640"])  # what a resume would train
+    assert shown == {**ck["config"], "ppo": {**ck["config"]["ppo"], "total_frames": 640}}
+    assert load_checkpoint(run / "checkpoints" / "latest.pt")["iteration"] == 2 and len(_rows(run)) == 2  # untouched
 
 
 def test_obs_std_floor_is_the_least_scale_in_training_and_in_the_checkpoint(tmp_path: Path) -> None:
