@@ -10,10 +10,10 @@ import pytest
 
 from drone_nav.config import ConfigError, ControllerConfig
 from drone_nav.config.ppo import PPOConfig
-from drone_nav.config.preset import load_preset, mixed_world_parts
+from drone_nav.config.preset import PRESET_DIR, load_preset, mixed_world_parts
 from drone_nav.envs.sources import MixedWorlds, world_source
 
-PRESETS = sorted((Path(__file__).resolve().parent.parent / "train").glob("*.toml"))
+PRESETS = sorted(PRESET_DIR.glob("*.toml"))
 
 
 @pytest.mark.parametrize("path", PRESETS, ids=[p.stem for p in PRESETS])
@@ -64,7 +64,6 @@ def test_world_table_splits_into_the_mix_and_a_world_config() -> None:
 
 def test_expert_guard_scales_come_back_the_same_from_toml_and_from_a_run_config(tmp_path: Path) -> None:
     """An array in the preset (and in config.json, where a resumed run reads it) is the ExpertConfig's tuple."""
-    import dataclasses
     import json
 
     from drone_nav.config.preset import imitation_configs
@@ -81,7 +80,6 @@ def test_expert_guard_scales_come_back_the_same_from_toml_and_from_a_run_config(
 
 def test_a_preset_builds_on_a_shipped_one_key_by_key(tmp_path: Path) -> None:
     """``base = "fast"``: the variant is the one line that changes; nested tables merge key by key."""
-    from drone_nav.config.preset import PRESET_DIR
     fast = load_preset(PRESET_DIR / "fast.toml")
     path = tmp_path / "g98.toml"
     path.write_text('base = "fast"\n[ppo]\ngamma = 0.98\n[env.reward]\ncollide = 5.0\n')
@@ -107,8 +105,8 @@ def test_bases_chain_relative_to_each_file_and_arrays_replace(tmp_path: Path) ->
 
 
 def test_unset_drops_tables_and_keys_of_the_base(tmp_path: Path) -> None:
-    train = Path(__file__).resolve().parent.parent / "train"
-    wide, tune = load_preset(train / "generalist_wide.toml"), load_preset(train / "generalist_wide_finetune.toml")
+    wide = load_preset(PRESET_DIR / "generalist_wide.toml")
+    tune = load_preset(PRESET_DIR / "generalist_wide_finetune.toml")
     assert wide.imitation is not None and tune.imitation is None  # unset = ["imitation"]
     assert tune.ppo.anchor_coef == 5.0 and tune.ppo.total_frames == 2_048_000
     assert {**tune.ppo.to_dict(), "anchor_coef": wide.ppo.anchor_coef,
@@ -116,7 +114,7 @@ def test_unset_drops_tables_and_keys_of_the_base(tmp_path: Path) -> None:
     assert tune.env == wide.env and tune.world is not None and wide.world is not None
     assert {**tune.world, "styles": wide.world["styles"]} == wide.world  # ranges, counts, levels inherited
     path = tmp_path / "back.toml"
-    path.write_text(f'base = "{train / "generalist_wide_finetune.toml"}"\nunset = ["ppo.anchor_coef"]\n')
+    path.write_text(f'base = "{PRESET_DIR / "generalist_wide_finetune.toml"}"\nunset = ["ppo.anchor_coef"]\n')
     assert load_preset(path).ppo.anchor_coef == PPOConfig().anchor_coef
 
 

@@ -106,7 +106,7 @@ def _merged(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
 
 def _resolved_raw(path: Path, chain: tuple[Path, ...] = ()) -> tuple[dict[str, Any], tuple[Path, ...]]:
     """A preset's keys with its ``base`` (recursively) under them and its ``unset`` applied; and the bases."""
-    here = Path(path).resolve()
+    here = path.resolve()
     if here in chain:
         cycle = " -> ".join(str(p) for p in (*chain, here))
         raise ConfigError("preset", "base", f"the presets' bases form a cycle: {cycle}")
@@ -119,12 +119,12 @@ def _resolved_raw(path: Path, chain: tuple[Path, ...] = ()) -> tuple[dict[str, A
         if unset is not None:
             raise ConfigError("preset", "unset", f"{path}: unset needs a base preset to take keys from")
         return raw, ()
-    base_path = _base_path(Path(path), base)
+    base_path = _base_path(path, base)
     if not base_path.is_file():
         raise ConfigError("preset", "base", f"{path}: base preset {base!r} not found (looked for {base_path})")
     under, bases = _resolved_raw(base_path, (*chain, here))
     if unset is not None:
-        _unset(under, unset, Path(path))
+        _unset(under, unset, path)
     return _merged(under, raw), (base_path, *bases)
 
 
