@@ -119,15 +119,16 @@ def outcome(cfg: EnvConfig, pos: np.ndarray, goal: np.ndarray, goal_radius: np.n
 
 
 @numba.njit(cache=True)
-def _raw_terms(dist_prev, dist, u, u_prev, pos_xy, code, clearance, has_clearance, speed_limit, safe_distance,
+def _raw_terms(dist_prev, dist, u, u_prev, speed, pos_xy, code, clearance, has_clearance, speed_limit, safe_distance,
                interest, keep_out):  # pragma: no cover (compiled)
-    """The loop of :func:`reward_terms`: (6, N), rows in :data:`REWARD_TERMS` order."""
+    """The loop of :func:`reward_terms`: (6, N), rows in :data:`REWARD_TERMS` order (``speed`` the one Eq. 16
+    limits)."""
     n = dist.shape[0]
     out = np.zeros((_N_TERMS, n))
     for i in range(n):
         out[0, i] = dist_prev[i] - dist[i]
         out[1, i] = abs(u[i] * u[i] - u_prev[i] * u_prev[i])
-        over = u[i] - speed_limit
+        over = speed[i] - speed_limit
         out[2, i] = over if (over > 0.0 or over != over) else 0.0  # max(0, .), NaN kept as numpy does
         c = code[i]
         out[3, i] = 1.0 if c == ARRIVED else (-1.0 if c in (COLLISION, OUT_OF_BOUNDS) else 0.0)
@@ -141,11 +142,14 @@ def _raw_terms(dist_prev, dist, u, u_prev, pos_xy, code, clearance, has_clearanc
 
 
 def reward_terms(cfg: EnvConfig, dist_prev: np.ndarray, dist: np.ndarray, u: np.ndarray, u_prev: np.ndarray,
-                 pos_xy: np.ndarray, code: np.ndarray, clearance: np.ndarray | None = None) -> dict[str, np.ndarray]:
+                 pos_xy: np.ndarray, code: np.ndarray, clearance: np.ndarray | None = None,
+                 flight_speed: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """The raw (unweighted, signed as in the paper) terms of Eq. (15), each (N,).
 
-    ``dist`` distance to the goal (m), ``u`` commanded horizontal speed |U_t| (m/s).
-    progress = Dis_{t-1} - Dis_t; energy = |U_t^2 - U_{t-1}^2|; over_speed = max(0, U_t - Max_speed);
+    ``dist`` distance to the goal (m), ``u`` commanded horizontal speed |U_t| (m/s), ``flight_speed`` (N,) the
+    drone's measured horizontal speed (m/s; needed with ``cfg.reward.over_speed_on = "flight"``).
+    progress = Dis_{t-1} - Dis_t; energy = |U_t^2 - U_{t-1}^2|; over_speed = max(0, U_t - Max_speed), U_t the
+    command's or the flight's speed as ``over_speed_on`` says;
     symbol = +1 arrival, -1 collision or out of bounds, else 0; soft = #points of interest - #keep-out zones;
     proximity = max(0, 1 - clearance / safe_distance), ``clearance`` (N,) m from the footprint's edge to the
     nearest obstacle (0 where not given).
@@ -153,8 +157,12 @@ def reward_terms(cfg: EnvConfig, dist_prev: np.ndarray, dist: np.ndarray, u: np.
     p = _params(cfg)
     dist = np.asarray(dist, dtype=np.float64)
     has = clearance is not None
-    rows = _raw_terms(np.asarray(dist_prev, dtype=np.float64), dist, np.asarray(u, dtype=np.float64),
-                      np.asarray(u_prev, dtype=np.float64), np.asarray(pos_xy, dtype=np.float64),
+    u = np.asarray(u, dtype=np.float64)
+    if p.flight_speed and flight_speed is None:
+        raise ValueError('RewardConfig.over_speed_on is "flight": reward_terms() needs flight_speed')
+    speed = np.asarray(flight_speed, dtype=np.float64) if p.flight_speed else u
+    rows = _raw_terms(np.asarray(dist_prev, dtype=np.float64), dist, u,
+                      np.asarray(u_prev, dtype=np.float64), speed, np.asarray(pos_xy, dtype=np.float64),
                       np.asarray(code, dtype=np.int64), np.asarray(clearance, dtype=np.float64) if has else dist,
                       has, p.speed_limit, p.safe_distance, p.interest, p.keep_out)
     return dict(zip(REWARD_TERMS, rows, strict=True))
@@ -187,11 +195,13 @@ class _Params:
         self.arrive_speed = cfg.arrive_speed if self.check_speed else 0.0
         self.min_alt, self.max_alt = cfg.min_altitude, cfg.max_altitude
         self.speed_limit, self.safe_distance = cfg.speed_limit, w.safe_distance
+        self.flight_speed = w.over_speed_on == "flight"  # Eq. (16) on the measured speed, not the command's
         self.interest, self.keep_out = _zones(cfg.points_of_interest), _zones(cfg.keep_out)
         self.weights = np.array([w.progress, w.energy, w.over_speed, w.arrive, w.collide, w.soft, w.proximity])
         # For _step, one array (each scalar argument of a compiled call costs about as much as a numpy call).
         self.packed = np.concatenate([[self.max_steps, self.check_speed, self.arrive_speed, self.min_alt,
-                                       self.max_alt, self.speed_limit, self.safe_distance], self.weights])
+                                       self.max_alt, self.speed_limit, self.safe_distance, self.flight_speed],
+                                      self.weights])
 
 
 _PARAMS: dict[int, _Params] = {}
@@ -240,9 +250,14 @@ def _step(cmd, pos, vel, goal, goal_radius, bounds, contact, steps, dist_prev, d
             dist[i] = math.sqrt(dx * dx + dy * dy)
     code = _outcome(pos, goal, goal_radius, bounds, contact, steps, vel, packed[0], packed[1] != 0.0, packed[2],
                     packed[3], packed[4])
-    raw = _raw_terms(dist_prev, dist, u, u_prev, pos, code, clearance, clearance.shape[0] != 0, packed[5], packed[6],
-                     interest, keep_out)
-    return code, dist, u, _weighted(raw[0], raw[1], raw[2], raw[3], raw[4], raw[5], packed[7:])
+    speed = u
+    if packed[7] != 0.0:  # Eq. (16) on the drone's measured horizontal speed
+        speed = np.empty(n)
+        for i in range(n):
+            speed[i] = math.sqrt(vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1])
+    raw = _raw_terms(dist_prev, dist, u, u_prev, speed, pos, code, clearance, clearance.shape[0] != 0, packed[5],
+                     packed[6], interest, keep_out)
+    return code, dist, u, _weighted(raw[0], raw[1], raw[2], raw[3], raw[4], raw[5], packed[8:])
 
 
 def step_terms(cfg: EnvConfig, cmd: np.ndarray, pos: np.ndarray, vel: np.ndarray, goal: np.ndarray,

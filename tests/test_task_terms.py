@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from drone_nav import task
+from drone_nav.config.base import ConfigError
 from drone_nav.config.env import EnvConfig, RewardConfig
 
 CFG = EnvConfig()
@@ -116,6 +117,20 @@ def test_reward_term_values() -> None:
     np.testing.assert_allclose(_terms(c, clearance=np.array([-1.0, safe]))["proximity"], [1.0, 0.0])  # clipped
 
 
+def test_over_speed_on_the_flight_limits_the_measured_speed_not_the_command() -> None:
+    """over_speed_on = "flight": Eq. (16) on the drone's own horizontal speed; the energy term stays on the command."""
+    c = EnvConfig(speed_limit=10.0, reward=RewardConfig(over_speed_on="flight"))
+    flight = np.array([10.5, 9.0])  # commands 3 and 12 m/s (as in _terms): the first drone is faster than told
+    t = _terms(c, flight_speed=flight)
+    np.testing.assert_allclose(t["over_speed"], [0.5, 0.0])
+    np.testing.assert_allclose(t["energy"], [9.0 - 1.0, 169.0 - 144.0])
+    np.testing.assert_allclose(_terms(EnvConfig(speed_limit=10.0), flight_speed=flight)["over_speed"], [0.0, 2.0])
+    with pytest.raises(ValueError, match="needs flight_speed"):
+        _terms(c)
+    with pytest.raises(ConfigError, match="over_speed_on"):
+        RewardConfig(over_speed_on="measured")
+
+
 def test_weighted_terms_sign_and_scale() -> None:
     w = RewardConfig(progress=1.5, energy=0.01, over_speed=0.3, collide=4.0, arrive=25.0, soft=0.2, proximity=0.7)
     c = EnvConfig(reward=w)
@@ -161,6 +176,7 @@ def test_outcome_is_per_environment_with_asymmetric_bounds() -> None:
     EnvConfig(arrive_speed=0.8, speed_limit=1.5, keep_out=((1.0, 1.0, 2.0),), points_of_interest=((3.0, 2.0, 1.5),)),
     EnvConfig(reward=RewardConfig(progress=2.0, energy=0.3, over_speed=0.5, collide=7.0, arrive=11.0, soft=0.4,
                                   proximity=0.9), max_episode_steps=5, min_altitude=0.5, max_altitude=2.0),
+    EnvConfig(speed_limit=1.2, reward=RewardConfig(over_speed=0.7, over_speed_on="flight")),
 ])
 @pytest.mark.parametrize("given", ["none", "dist", "clearance"])
 def test_fused_step_terms_equal_the_separate_functions(cfg: EnvConfig, given: str) -> None:
@@ -187,7 +203,10 @@ def test_fused_step_terms_equal_the_separate_functions(cfg: EnvConfig, given: st
     want_d = np.linalg.norm(goal[:, :2] - pos[:, :2], axis=1) if dist is None else dist
     np.testing.assert_array_equal(d, want_d)
     np.testing.assert_array_equal(u, np.linalg.norm(cmd, axis=1))
-    raw = task.reward_terms(cfg, dist_prev, want_d, np.linalg.norm(cmd, axis=1), u_prev, pos[:, :2], want_code, clear)
+    raw = task.reward_terms(cfg, dist_prev, want_d, np.linalg.norm(cmd, axis=1), u_prev, pos[:, :2], want_code, clear,
+                            flight_speed=np.linalg.norm(vel[:, :2], axis=1))
+    if cfg.reward.over_speed_on == "flight":  # the flight's speed passes the limit in some environments
+        assert raw["over_speed"].any()
     want_terms, want_reward = task.weighted_sum(cfg, raw)
     for k in task.REWARD_TERMS:
         np.testing.assert_array_equal(terms[k], want_terms[k], err_msg=k)

@@ -10,6 +10,8 @@ from drone_nav.config import base
 
 OBS_MODES = ("paper", "ranger")
 PROGRESS_DISTANCES = ("euclidean", "geodesic")
+OVER_SPEED_ON = ("command", "flight")
+"""What Eq. (16) limits: the commanded or the measured horizontal speed (RewardConfig.over_speed_on)."""
 
 
 @dataclass(frozen=True)
@@ -38,10 +40,17 @@ class RewardConfig:
     per step, clearance = footprint edge to the nearest cylinder surface (m). 0 = off (the paper)."""
     safe_distance: float = 0.5
     """Clearance below which the proximity penalty starts, m."""
+    over_speed_on: str = "command"
+    """The speed U_t that Eq. (16) holds under Max_speed (``EnvConfig.speed_limit``): ``"command"``, the commanded
+    horizontal speed |U_t| (the paper's control input), or ``"flight"``, the drone's measured horizontal speed: the
+    same soft limit on the flight itself, so a command above Max_speed costs nothing while the drone is slower
+    (it keeps the acceleration saturated up to cruise), and exploration noise on a command at Max_speed is not
+    penalised unless the drone itself goes faster (train/README.md). The energy term stays on the command."""
 
     def __post_init__(self) -> None:
         base.non_negative(self, "progress", "energy", "over_speed", "collide", "arrive", "soft", "proximity")
         base.positive(self, "safe_distance")
+        base.one_of(self, "over_speed_on", OVER_SPEED_ON)
 
 
 @dataclass(frozen=True)
