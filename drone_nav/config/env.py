@@ -45,7 +45,9 @@ class RewardConfig:
     horizontal speed |U_t| (the paper's control input), or ``"flight"``, the drone's measured horizontal speed: the
     same soft limit on the flight itself, so a command above Max_speed costs nothing while the drone is slower
     (it keeps the acceleration saturated up to cruise), and exploration noise on a command at Max_speed is not
-    penalised unless the drone itself goes faster (train/README.md). The energy term stays on the command."""
+    penalised unless the drone itself goes faster. The energy term stays on the command. Measured with the default
+    preset on 17 maps (train/README.md, "Tried: Eq. 16 on the flight's speed"): 14 a median 1.35 % faster, one 14.5 %
+    slower, 0.1 % less time in all, with flights past Max_speed; so no shipped preset uses it."""
 
     def __post_init__(self) -> None:
         base.non_negative(self, "progress", "energy", "over_speed", "collide", "arrive", "soft", "proximity")
