@@ -161,6 +161,9 @@ def reward_terms(cfg: EnvConfig, dist_prev: np.ndarray, dist: np.ndarray, u: np.
     if p.flight_speed and flight_speed is None:
         raise ValueError('RewardConfig.over_speed_on is "flight": reward_terms() needs flight_speed')
     speed = np.asarray(flight_speed, dtype=np.float64) if p.flight_speed else u
+    if speed.shape != dist.shape:  # the compiled loop does not check bounds
+        name = "flight_speed" if p.flight_speed else "u"
+        raise ValueError(f"{name} must have the shape of dist {dist.shape}, got {speed.shape}")
     rows = _raw_terms(np.asarray(dist_prev, dtype=np.float64), dist, u,
                       np.asarray(u_prev, dtype=np.float64), speed, np.asarray(pos_xy, dtype=np.float64),
                       np.asarray(code, dtype=np.int64), np.asarray(clearance, dtype=np.float64) if has else dist,

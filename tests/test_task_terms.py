@@ -127,6 +127,8 @@ def test_over_speed_on_the_flight_limits_the_measured_speed_not_the_command() ->
     np.testing.assert_allclose(_terms(EnvConfig(speed_limit=10.0), flight_speed=flight)["over_speed"], [0.0, 2.0])
     with pytest.raises(ValueError, match="needs flight_speed"):
         _terms(c)
+    with pytest.raises(ValueError, match=r"flight_speed must have the shape of dist \(2,\), got \(3,\)"):
+        _terms(c, flight_speed=np.ones(3))
     with pytest.raises(ConfigError, match="over_speed_on"):
         RewardConfig(over_speed_on="measured")
 
