@@ -238,13 +238,20 @@ _NONE = np.zeros(0)
 
 
 @numba.njit(cache=True)
+def _norm_xy(a):  # pragma: no cover (compiled)
+    """The horizontal norm of each row of ``a`` (N, >= 2): (N,)."""
+    out = np.empty(a.shape[0])
+    for i in range(a.shape[0]):
+        out[i] = math.sqrt(a[i, 0] * a[i, 0] + a[i, 1] * a[i, 1])
+    return out
+
+
+@numba.njit(cache=True)
 def _step(cmd, pos, vel, goal, goal_radius, bounds, contact, steps, dist_prev, dist, u_prev, clearance, packed,
           interest, keep_out):  # pragma: no cover (compiled)
     """The loop of :func:`step_terms` (``dist``/``clearance`` of size 0: not given; ``packed`` as _Params)."""
     n = pos.shape[0]
-    u = np.empty(n)
-    for i in range(n):
-        u[i] = math.sqrt(cmd[i, 0] * cmd[i, 0] + cmd[i, 1] * cmd[i, 1])
+    u = _norm_xy(cmd)
     if dist.shape[0] == 0:  # not given: straight-line distance to the goal
         dist = np.empty(n)
         for i in range(n):
@@ -253,11 +260,7 @@ def _step(cmd, pos, vel, goal, goal_radius, bounds, contact, steps, dist_prev, d
             dist[i] = math.sqrt(dx * dx + dy * dy)
     code = _outcome(pos, goal, goal_radius, bounds, contact, steps, vel, packed[0], packed[1] != 0.0, packed[2],
                     packed[3], packed[4])
-    speed = u
-    if packed[7] != 0.0:  # Eq. (16) on the drone's measured horizontal speed
-        speed = np.empty(n)
-        for i in range(n):
-            speed[i] = math.sqrt(vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1])
+    speed = _norm_xy(vel) if packed[7] != 0.0 else u  # Eq. (16) on the drone's measured horizontal speed, or |U_t|
     raw = _raw_terms(dist_prev, dist, u, u_prev, speed, pos, code, clearance, clearance.shape[0] != 0, packed[5],
                      packed[6], interest, keep_out)
     return code, dist, u, _weighted(raw[0], raw[1], raw[2], raw[3], raw[4], raw[5], packed[8:])
