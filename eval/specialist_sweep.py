@@ -102,16 +102,18 @@ def practice_columns(train: dict[str, Any]) -> dict[str, Any]:
     """From train's summary (``PPOConfig.practice_shrink``): the map's widest way's slack a side (m; None where not
     measured) and the frames it practised on thinner posts (0 where it did not; None where practice is off); with
     ``PPOConfig.route_check``, the first policy's path over the shortest way at its solve (``route_plain``), the
-    practised policy's where one was trained (``route_practised``), which the run kept (``route_kept``) and the
-    frames of the policy it dropped (``route_dropped_frames``, beside the kept one's ``frames``)."""
+    practised policy's where one was trained (``route_practised``), the third's (``route_reference``, practised
+    with the fast flight's starts from its first batch), which the run kept (``route_kept``) and the frames of the
+    policies it dropped (``route_dropped_frames``, beside the kept one's ``frames``)."""
     out = {"slack_m": train.get("widest_slack_m"), "practice_frames": train.get("practice_frames")}
     rc = train.get("route_check")
     if rc:
-        trial = rc.get("practised")
-        dropped = (trial or {}) if rc["kept"] == "plain" else rc["plain"]
+        trial, third = rc.get("practised"), rc.get("reference")
+        dropped = sum((rc.get(k) or {}).get("frames", 0) for k in ("plain", "practised", "reference")
+                      if k != rc["kept"])
         out.update(route_plain=rc["plain"]["path_ratio"], route_trial=trial is not None,
-                   route_practised=(trial or {}).get("path_ratio"), route_kept=rc["kept"],
-                   route_dropped_frames=dropped.get("frames", 0))
+                   route_practised=(trial or {}).get("path_ratio"), route_reference=(third or {}).get("path_ratio"),
+                   route_third=third is not None, route_kept=rc["kept"], route_dropped_frames=dropped)
     return out
 
 
@@ -154,18 +156,20 @@ def _slack(m: float | None) -> str:
 
 
 def _route(r: dict[str, Any]) -> str:
-    """``PPOConfig.route_check``: the first policy's path over the shortest way, the practised one's (if trained),
-    and the one kept, e.g. ``1.41 > 1.01 practised``; - without the check."""
+    """``PPOConfig.route_check``: the first policy's path over the shortest way, the practised one's and the third's
+    (where trained), and the one kept, e.g. ``1.41 > 1.01 practised``, ``1.33 > 1.30 > 1.20 reference``; - without
+    the check."""
     if "route_kept" not in r:
         return "-"
     trial = f" > {_fmt(r.get('route_practised'), '.2f')}" if r.get("route_trial") else ""
-    return f"{_fmt(r.get('route_plain'), '.2f')}{trial} {r['route_kept']}"
+    third = f" > {_fmt(r.get('route_reference'), '.2f')}" if r.get("route_third") else ""
+    return f"{_fmt(r.get('route_plain'), '.2f')}{trial}{third} {r['route_kept']}"
 
 
 def print_table(rows: list[dict[str, Any]]) -> None:
     head = (f"{'world':<22}{'95 % at':>9}{'(wall s)':>9}{'frames':>10}{'train s':>9}{'success':>9}{'coll':>6}"
             f"{'time s':>8}{'bound s':>9}{'x bound':>9}{'ref s':>7}{'x ref':>7}{'path x':>7}{'vmax':>6}{'pid s':>7}"
-            f"{'expert s':>9}{'slack':>10}{'practised':>10}{'route':>22}")
+            f"{'expert s':>9}{'slack':>10}{'practised':>10}{'route':>30}")
     print(head)
     print("-" * len(head))
     for r in rows:
@@ -176,7 +180,7 @@ def print_table(rows: list[dict[str, Any]]) -> None:
               f"{_fmt(r.get('min_time_s'), '.2f'):>7}{_fmt(r.get('over_min_time'), '.2f'):>7}"
               f"{_fmt(r.get('path_over_min_time'), '.2f'):>7}{_fmt(r['max_speed'], '.1f'):>6}"
               f"{_fmt(r.get('pid_time_s'), '.2f'):>7}{_fmt(r.get('expert_time_s'), '.2f'):>9}"
-              f"{_slack(r.get('slack_m')):>10}{_fmt(r.get('practice_frames') or None, 'd'):>10}{_route(r):>22}")
+              f"{_slack(r.get('slack_m')):>10}{_fmt(r.get('practice_frames') or None, 'd'):>10}{_route(r):>30}")
     if any("speed_frames" in r for r in rows):
         print(f"\n{'world':<22}{'frames':>10}{'success':>9}{'time s':>8}{'x bound':>9}{'vmax':>6}"
               "   (after the extra frames)")

@@ -17,6 +17,7 @@ from conftest import tiny_preset
 from drone_nav.config import ConfigError, DroneConfig
 from drone_nav.config.env import EnvConfig
 from drone_nav.config.ppo import PPOConfig
+from drone_nav.config.preset import env_config_from_dict
 from drone_nav.envs.core import NavCore
 from drone_nav.rl import routecheck
 from drone_nav.rl.checkpoint import load_checkpoint
@@ -79,6 +80,7 @@ def test_path_ratio_measures_the_way_flown_over_the_shortest(world: World) -> No
     ({"route_check": 1.1}, "route_check: trains its second policy"),
     ({"route_check": 1.1, "practice_shrink": 0.075}, "route_check: trains its second policy"),
     ({"route_check_frames": 0}, "route_check_frames"),
+    ({"route_check_reference": 1}, "route_check_reference"),
 ])
 def test_bad_settings_are_refused(fields: dict[str, object], match: str) -> None:
     with pytest.raises(ConfigError, match=match):
@@ -97,17 +99,43 @@ def _rows(run: Path) -> list[dict[str, str]]:
         return [{k: v for k, v in r.items() if k not in UNTIMED} for r in csv.DictReader(f)]
 
 
-def _ratios(monkeypatch: pytest.MonkeyPatch, plain: float, practised: float) -> list[str]:
-    """Make the runs' path measure return ``plain`` for the first policy, ``practised`` for the second."""
+def _ratios(monkeypatch: pytest.MonkeyPatch, plain: float, practised: float, reference: float = 1.0) -> list[str]:
+    """Make the runs' path measure return ``plain`` for the first policy, ``practised`` for the second, ``reference``
+    for the third (the one with the fast flight's starts from its first batch)."""
     measured: list[str] = []
 
-    def fake(world: World, pilot: object, cfg: PPOConfig, env_cfg: object, drone_cfg: object) -> float:
-        which = "plain" if cfg.practice_below_slack is not None else "practised"
+    def fake(world: World, pilot: object, cfg: PPOConfig, env_cfg: EnvConfig, drone_cfg: object) -> float:
+        which = ("plain" if cfg.practice_below_slack is not None
+                 else "reference" if not env_cfg.spread_reference_after_solve else "practised")
         measured.append(which)
-        return plain if which == "plain" else practised
+        return {"plain": plain, "practised": practised, "reference": reference}[which]
 
     monkeypatch.setattr(routecheck, "path_ratio", fake)
     return measured
+
+
+def _killed_in_the_move(monkeypatch: pytest.MonkeyPatch, renames: int, argv: list[str]) -> None:
+    """Run ``main(argv)`` with its promotion killed (KeyboardInterrupt) after ``renames`` of its renames."""
+    real_promote, real_rename = routecheck.promote, Path.rename
+    done: list[int] = []
+
+    def cut_rename(self: Path, target: Path) -> Path:
+        if len(done) == renames:
+            raise KeyboardInterrupt
+        done.append(1)
+        return real_rename(self, target)
+
+    def cut_promote(path: Path, trial_name: str) -> None:
+        monkeypatch.setattr(Path, "rename", cut_rename)
+        try:
+            real_promote(path, trial_name)
+        finally:
+            monkeypatch.setattr(Path, "rename", real_rename)
+
+    monkeypatch.setattr(routecheck, "promote", cut_promote)
+    with pytest.raises(KeyboardInterrupt):
+        main(argv)
+    monkeypatch.setattr(routecheck, "promote", real_promote)
 
 
 def test_a_short_way_trains_on_exactly_as_without_the_check(tmp_path: Path, world: World,
@@ -120,7 +148,7 @@ def test_a_short_way_trains_on_exactly_as_without_the_check(tmp_path: Path, worl
     with_check = main(["--preset-file", str(_preset(tmp_path, "route")), *common, "--run-dir", str(tmp_path / "a")])
     main(["--preset-file", str(_preset(tmp_path, "none", extra="")), *common, "--run-dir", str(tmp_path / "b")])
     assert measured == ["plain"]
-    assert with_check["route_check"] == {"threshold": 1.1, "kept": "plain", "practised": None,
+    assert with_check["route_check"] == {"threshold": 1.1, "kept": "plain", "practised": None, "reference": None,
                                          "plain": {"path_ratio": 1.05, "solved_frames": 160, "frames": 160}}
     assert with_check["frames"] == 160 + 320 and not (tmp_path / "a" / "practised").exists()
     assert _rows(tmp_path / "a") == _rows(tmp_path / "b")
@@ -182,26 +210,7 @@ def test_a_long_way_goes_on_with_the_practised_policy_when_its_way_is_short(
     assert _rows(tmp_path / "killed") == rows
 
     # Killed in the middle of the move (after 5 of its renames): --resume finishes it first.
-    real_promote, real_rename = routecheck.promote, Path.rename
-    renames: list[int] = []
-
-    def cut_rename(self: Path, target: Path) -> Path:
-        if len(renames) == 5:
-            raise KeyboardInterrupt
-        renames.append(1)
-        return real_rename(self, target)
-
-    def cut_promote(path: Path) -> None:
-        monkeypatch.setattr(Path, "rename", cut_rename)
-        try:
-            real_promote(path)
-        finally:
-            monkeypatch.setattr(Path, "rename", real_rename)
-
-    monkeypatch.setattr(routecheck, "promote", cut_promote)
-    with pytest.raises(KeyboardInterrupt):
-        main([*common, "--run-dir", str(tmp_path / "cut")])
-    monkeypatch.setattr(routecheck, "promote", real_promote)
+    _killed_in_the_move(monkeypatch, 5, [*common, "--run-dir", str(tmp_path / "cut")])
     assert not (tmp_path / "cut" / "checkpoints").exists()  # the first's went down, the practised's not yet up
     assert main(["--resume", str(tmp_path / "cut"), "--no-progress", "--background-eval", "off"])["frames"] == 800
     assert _rows(tmp_path / "cut") == rows and [r["frames"] for r in _rows(tmp_path / "cut" / "plain")] == ["160"]
@@ -237,6 +246,90 @@ def test_the_check_applies_only_where_it_can_change_something(tmp_path: Path, wo
     assert not routecheck.applies(config(), world, LoopOptions(target_success=0.95))
     assert not routecheck.applies(config(), world, LoopOptions(ray=RayOptions()))
     assert not routecheck.applies({**config(), "init_from": "x.pt"}, world, LoopOptions())
+
+
+REFERENCE = '[env]\nprogress_distance = "geodesic"\nspread_starts = 0.5\nspread_width = 1.0\nspread_reference = 0.5\n'
+
+
+def test_the_third_policy_starts_on_the_fast_flight_from_its_first_batch(tmp_path: Path, world: World) -> None:
+    """The third trial's config has the minimum-time flight's starts from its first batch (the first's and the
+    second's only once solved), and an env built from it draws them at once; the rest of its config is the
+    second's."""
+    save_world(world, tmp_path / "w.json")
+    preset = tmp_path / "p.toml"
+    preset.write_text(tiny_preset().replace("[env]\n", REFERENCE) + ROUTE)
+    config = resolve_config(TrainArgs(preset_file=preset, world_file=tmp_path / "w.json"))
+    second, third = routecheck.trial_config_of(config), routecheck.trial_config_of(config, reference=True)
+    assert config["env"]["spread_reference_after_solve"] is True and second["env"] == config["env"]
+    assert third["env"] == {**config["env"], "spread_reference_after_solve": False} and third["ppo"] == second["ppo"]
+    for cfg, on in ((second, False), (third, True)):
+        core = NavCore(world, 4, env_cfg=env_config_from_dict(cfg["env"]), seed=0)
+        assert core._reference_on is on
+        speeds = []
+        for _ in range(8):
+            core.reset()
+            speeds.append(np.linalg.norm(core.sim.vel[:, :2], axis=1).max())
+        assert bool(max(speeds) > 1.0) is on  # the plan's states are at speed; the way's spread-out starts at rest
+
+
+@pytest.mark.parametrize(("reference", "extra", "kept"), [
+    (1.05, "", "reference"),                              # the third's way short: the run goes on with it
+    (1.2, "", "plain"),                                   # long too: the first trains on
+    (1.05, "route_check_reference = false\n", "plain"),  # no third
+])
+def test_where_the_practised_way_is_long_too_a_third_policy_meets_the_fast_flight(
+        tmp_path: Path, world: World, monkeypatch: pytest.MonkeyPatch, reference: float, extra: str,
+        kept: str) -> None:
+    """Both ways over route_check (1.1): the third policy (practised, the fast flight's starts from its first batch)
+    trains to its own solve in RUN/reference; where its way is short it moves up (the first and the second go to
+    plain/) and trains on with the preset's budget, else the first trains on. Cut short after every iteration and
+    resumed, the run ends with the same networks and rows."""
+    measured = _ratios(monkeypatch, plain=1.3, practised=1.15, reference=reference)
+    save_world(world, tmp_path / "w.json")
+    preset = _preset(tmp_path, "route", ROUTE + extra)
+    preset.write_text(preset.read_text().replace("[env]\n", REFERENCE))
+    common = ["--preset-file", str(preset), "--world-file", str(tmp_path / "w.json"), "--no-progress",
+              "--background-eval", "off"]
+    s = main([*common, "--run-dir", str(tmp_path / "run")])
+    run = tmp_path / "run"
+    rc = s["route_check"]
+    assert rc["kept"] == kept and rc["practised"]["path_ratio"] == 1.15
+    if extra:
+        assert measured == ["plain", "practised"] and rc["reference"] is None
+        assert not (run / "reference").exists()
+        return
+    assert measured == ["plain", "practised", "reference"]
+    assert rc["reference"] == {"path_ratio": reference, "solved_frames": 480, "frames": 480}
+    config = json.loads((run / "config.json").read_text())
+    if kept == "plain":
+        assert s["solved_frames"] == 160 and s["frames"] == 160 + 320
+        assert sorted(p.name for p in run.iterdir() if p.is_dir()) == ["checkpoints", "practised", "reference", "tb"]
+        assert config["env"]["spread_reference_after_solve"] is True
+        return
+    assert s["solved_frames"] == 480 and s["frames"] == 480 + 320
+    assert config["env"]["spread_reference_after_solve"] is False and config["ppo"]["total_frames"] == 960
+    assert config["route_check"]["kept"] == "reference"
+    assert sorted(p.name for p in run.iterdir()) == ["checkpoints", "config.json", "metrics.csv", "plain",
+                                                     "reward_curve.png", "tb"]
+    assert [r["frames"] for r in _rows(run / "plain")] == ["160"]  # the first policy, at its solve
+    assert [r["frames"] for r in _rows(run / "plain" / "practised")][-1] == "480"  # the second, at its solve
+    rows = _rows(run)
+    assert [r["practice"] for r in rows] == ["1.0", "1.0", "0.0", "0.0", "0.0"]
+
+    split = tmp_path / "split"
+    out = main([*common, "--run-dir", str(split), "--stop-after", "1"])
+    while out.get("route_check") is None or out["frames"] < s["frames"]:
+        out = main(["--resume", str(split), "--no-progress", "--background-eval", "off", "--stop-after", "1"])
+    a, b = (load_checkpoint(r / "checkpoints" / "latest.pt") for r in (run, split))
+    for k, v in a["actor"].items():
+        assert torch.equal(v, b["actor"][k]), k
+    assert _rows(split) == rows and out["route_check"] == rc
+
+    # Killed in the middle of the move (after 3 of its renames): --resume finishes it, the third moving up.
+    _killed_in_the_move(monkeypatch, 3, [*common, "--run-dir", str(tmp_path / "cut")])
+    assert (tmp_path / "cut" / "plain.partial").is_dir()
+    assert main(["--resume", str(tmp_path / "cut"), "--no-progress", "--background-eval", "off"])["frames"] == 800
+    assert _rows(tmp_path / "cut") == rows and [r["frames"] for r in _rows(tmp_path / "cut" / "plain")] == ["160"]
 
 
 def _tree(path: Path) -> dict[str, str]:

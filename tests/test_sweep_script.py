@@ -83,8 +83,8 @@ def test_the_tables_give_the_slack_and_the_frames_practised(capsys) -> None:
     assert (cols[2]["slack"], cols[2]["practised"]) == ("-", "-")
     sweep.print_table([row, roomy])
     text = capsys.readouterr().out.splitlines()
-    assert text[2].endswith("    0.26 m    409600                     -")
-    assert text[3].rstrip().endswith("≥ 1.00 m         -                     -")
+    assert text[2].endswith("    0.26 m    409600" + " " * 29 + "-")
+    assert text[3].rstrip().endswith("≥ 1.00 m         -" + " " * 29 + "-")
 
 
 def test_the_tables_give_the_route_check(capsys) -> None:
@@ -100,13 +100,19 @@ def test_the_tables_give_the_route_check(capsys) -> None:
     short = {**kept, "kept": "plain", "practised": None, "plain": {**kept["plain"], "path_ratio": 1.02}}
     cols_short = sweep.practice_columns({"frames": 3_200_000, "route_check": short})
     assert cols_short["route_dropped_frames"] == 0 and not cols_short["route_trial"]
+    third = {**kept, "kept": "reference", "practised": {**kept["practised"], "path_ratio": 1.2976},
+             "reference": {"path_ratio": 1.1973, "solved_frames": 512_000, "frames": 512_000}}
+    cols_third = sweep.practice_columns({"frames": 3_500_000, "route_check": third})
+    assert cols_third["route_reference"] == 1.1973 and cols_third["route_kept"] == "reference"
+    assert cols_third["route_dropped_frames"] == 819_200 + 358_400 and not cols["route_third"]
     base = {"world": "long", "solved": True, "solved_frames": 358_400, "solved_s": 90.0, "frames": 3_400_000,
             "train_s": 900.0, "success": 1.0, "collision": 0.0, "time_s": 2.45, "accel_bound_s": 1.9,
             "over_accel": 1.29, "max_speed": 9.7}
     sweep.print_markdown([{**base, **cols}, {**base, "world": "short", **cols_short},
-                          {**base, "world": "off", **sweep.practice_columns({"frames": 1})}])
+                          {**base, "world": "off", **sweep.practice_columns({"frames": 1})},
+                          {**base, "world": "third", **cols_third}])
     lines = capsys.readouterr().out.splitlines()
     head = [c.strip() for c in lines[0].strip("|").split("|")]
     route = [dict(zip(head, [c.strip() for c in ln.strip("|").split("|")], strict=True))["route check"]
              for ln in lines[2:]]
-    assert route == ["1.41 > 1.01 practised", "1.02 plain", "-"]
+    assert route == ["1.41 > 1.01 practised", "1.02 plain", "-", "1.41 > 1.30 > 1.20 reference"]

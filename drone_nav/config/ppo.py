@@ -71,6 +71,12 @@ class PPOConfig:
     this process, no ``--target-success``; needs ``practice_shrink`` > 0 and ``practice_below_slack``."""
     route_check_frames: int = 2_000_000
     """``route_check``: the second policy's budget to its solve, frames (unsolved by then: the first trains on)."""
+    route_check_reference: bool = True
+    """``route_check``: where the second (practised) policy's way is long too, a third trains from scratch, practised
+    as the second and with its share of spread-out starts from the minimum-time flight (``EnvConfig.spread_reference``)
+    from its first batch, not only once solved; the run goes on with it where its way is within ``route_check``.
+    Neither long way met the fast way's states before its solve; random-990011: 4.24 -> 2.69 s (train/README.md,
+    "Then the shorter way"). No effect where ``spread_reference`` is 0. False: two policies at most."""
     epochs: int = 4
     """Passes over each batch per iteration (Table 2 "parameter update times per iteration")."""
     minibatch_size: int = 6_400
@@ -162,6 +168,9 @@ class PPOConfig:
             base.positive(self, "practice_below_slack")
         base.non_negative_int(self, "practice_frames", "practice_after")
         base.positive_int(self, "route_check_frames")
+        if not isinstance(self.route_check_reference, bool):
+            raise base.ConfigError(self, "route_check_reference", f"must be true or false, got "
+                                   f"{self.route_check_reference!r}")
         if self.route_check is not None:
             if not (isinstance(self.route_check, (int, float)) and not isinstance(self.route_check, bool)
                     and self.route_check >= 1.0):

@@ -13,14 +13,19 @@ where the way turns out long:
 3. else a second policy trains from scratch in ``RUN/practised`` with every map practised (the preset with
    ``practice_below_slack`` lifted), up to its own first solve (at most ``route_check_frames``);
 4. where the practised policy's way is within ``route_check``, the run goes on with it, to where
-   ``frames_after_solve`` stops it: it is moved up into ``RUN`` (the first goes to ``RUN/plain``). Where its way is
-   long too (or it did not solve the map), the first trains on, as without the check (``RUN/practised`` stays, for
-   inspection): two long ways at the solve differ by little that lasts (random-940005: 1.25 and 1.24 at the solve,
-   3.43 s and 3.71 s trained on; train/README.md).
+   ``frames_after_solve`` stops it: it is moved up into ``RUN`` (the first goes to ``RUN/plain``);
+5. where it is long too, and with ``route_check_reference`` (and ``EnvConfig.spread_reference`` > 0), a third
+   policy trains from scratch in ``RUN/reference``: practised as the second, and with its share of spread-out
+   starts from the minimum-time flight from its first batch (``spread_reference_after_solve`` false for it), so it
+   meets the fast way from the start on, which neither long way met before its solve. Where its way is within
+   ``route_check`` the run goes on with it (moved up into ``RUN``; the first and ``practised`` go to ``RUN/plain``);
+6. otherwise (or where a trial did not solve the map) the first trains on, as without the check (the trials'
+   directories stay, for inspection): two long ways at the solve differ by little that lasts (random-940005: 1.25
+   and 1.24 at the solve, 3.43 s and 3.71 s trained on; train/README.md).
 
 The decision is written into the run's config (``config.json``, checkpoints: key ``route_check``) and the run's
 summary; a run interrupted anywhere resumes with ``--resume RUN`` (a trial in progress resumes from its own
-checkpoint). Frames and the solve of the summary are the kept policy's own; ``route_check`` lists both trials'.
+checkpoint). Frames and the solve of the summary are the kept policy's own; ``route_check`` lists every trial's.
 """
 
 from __future__ import annotations
@@ -38,7 +43,7 @@ import numpy as np
 from drone_nav import task
 from drone_nav.config import DroneConfig
 from drone_nav.config.ppo import PPOConfig
-from drone_nav.config.preset import drone_config_from_dict
+from drone_nav.config.preset import drone_config_from_dict, env_config_from_dict
 from drone_nav.envs.core import NavCore
 from drone_nav.envs.sources import MixedWorlds
 from drone_nav.flights import Pilot, fly
@@ -53,6 +58,8 @@ from drone_nav.world.solvable import path_length_lower_bound, polyline_length
 
 TRIAL_DIR = "practised"
 """Where the second policy (every map practised) trains, inside the run directory."""
+REFERENCE_DIR = "reference"
+"""Where the third policy (practised, and starts from the minimum-time flight from its first batch) trains."""
 PLAIN_DIR = "plain"
 """Where the first policy goes when the practised one is kept."""
 
@@ -119,68 +126,82 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
         return first.ended
     ratio_a = _ratio(world, first.ckpt)
     record: dict[str, Any] = {"threshold": cfg.route_check, "plain": _trial_record(first.ckpt, ratio_a),
-                              "practised": None, "kept": "plain"}
+                              "practised": None, "reference": None, "kept": "plain"}
     if ratio_a <= cfg.route_check:
         say(f"route check: the solved policy flies {ratio_a:.2f}x the shortest way (route_check = "
             f"{cfg.route_check}): it trains on")
         return _go_on(config, record, world, run, first.ckpt, opts)
-    trial_dir = run.path / TRIAL_DIR
-    say(f"route check: the solved policy flies {ratio_a:.2f}x the shortest way (over route_check = "
-        f"{cfg.route_check}): a second policy trains from scratch in {trial_dir}, the map practised with its posts "
-        f"{cfg.practice_shrink} m thinner first, up to its own solve (at most {cfg.route_check_frames} frames); "
-        "the run goes on with it if its way is within route_check")
-    trial_ckpt = _latest(trial_dir)
-    trial_config = trial_ckpt["config"] if trial_ckpt is not None else trial_config_of(config)
-    second = _to_solve(trial_config, world, RunDir(trial_dir), trial_ckpt, opts)
-    if second.stopped:
-        assert second.ended is not None
-        return second.ended
-    if second.ckpt is None:
-        record["practised"] = {"path_ratio": None, "solved_frames": None, "frames": _frames(_latest(trial_dir))}
-        say("route check: the practised policy did not solve the map: the first trains on")
+    long_way = f"over route_check = {cfg.route_check}"
+    say(f"route check: the solved policy flies {ratio_a:.2f}x the shortest way ({long_way}): a second policy trains "
+        f"from scratch in {run.path / TRIAL_DIR}, the map practised with its posts {cfg.practice_shrink} m thinner "
+        f"first, up to its own solve (at most {cfg.route_check_frames} frames); the run goes on with it if its way "
+        "is within route_check")
+    trials = [(TRIAL_DIR, False)]
+    if cfg.route_check_reference and env_config_from_dict(config["env"]).spread_reference > 0:
+        trials.append((REFERENCE_DIR, True))
+    for name, reference in trials:
+        trial_dir = run.path / name
+        trial_ckpt = _latest(trial_dir)
+        trial_config = trial_ckpt["config"] if trial_ckpt is not None else trial_config_of(config, reference)
+        second = _to_solve(trial_config, world, RunDir(trial_dir), trial_ckpt, opts)
+        if second.stopped:
+            assert second.ended is not None
+            return second.ended
+        if second.ckpt is None:
+            record[name] = {"path_ratio": None, "solved_frames": None, "frames": _frames(_latest(trial_dir))}
+            say(f"route check: the {name} policy did not solve the map: the first trains on")
+            return _go_on(config, record, world, run, first.ckpt, opts)
+        ratio_b = _ratio(world, second.ckpt)
+        record[name] = _trial_record(second.ckpt, ratio_b)
+        if ratio_b <= cfg.route_check:
+            break
+        if name == TRIAL_DIR and len(trials) > 1:
+            say(f"route check: the practised policy flies {ratio_b:.2f}x the shortest way, {long_way} too: a third "
+                f"trains from scratch in {run.path / REFERENCE_DIR}, practised and with starts from the minimum-time "
+                "flight from its first batch")
+    else:  # every trial long too: the first, which had the head start, trains on
+        say(f"route check: the trials fly {long_way} too: the first trains on")
         return _go_on(config, record, world, run, first.ckpt, opts)
-    ratio_b = _ratio(world, second.ckpt)
-    record["practised"] = _trial_record(second.ckpt, ratio_b)
-    if ratio_b > cfg.route_check:  # long too: the first, which had the head start, trains on
-        say(f"route check: the practised policy flies {ratio_b:.2f}x the shortest way, over route_check too: the "
-            "first trains on")
-        return _go_on(config, record, world, run, first.ckpt, opts)
-    record["kept"] = "practised"
-    say(f"route check: the practised policy flies {ratio_b:.2f}x the shortest way: the run goes on with it (the "
-        f"first is now in {run.path / PLAIN_DIR})")
-    # The practised run's own budget again (route_check_frames capped it) and the decision, written into its
+    record["kept"] = name
+    say(f"route check: the {name} policy flies {ratio_b:.2f}x the shortest way: the run goes on with it (the first "
+        f"is now in {run.path / PLAIN_DIR})")
+    # The trial run's own budget again (route_check_frames capped it) and the decision, written into its
     # checkpoint before it moves up: a run cut short from here on resumes as the kept one.
     kept = copy.deepcopy(trial_config)
     kept["ppo"]["total_frames"] = config["ppo"]["total_frames"]
     kept["route_check"] = record
     second.ckpt["config"] = kept
     save_checkpoint(trial_dir / "checkpoints" / "latest.pt", second.ckpt)
-    promote(run.path)
+    promote(run.path, name)
     return _go_on(kept, record, world, run, _latest(run.path), opts)
 
 
-def trial_config_of(config: dict[str, Any]) -> dict[str, Any]:
-    """The second policy's config: ``config`` with every map practised (``practice_below_slack`` lifted), no
-    route check of its own, and a budget of ``route_check_frames``."""
+def trial_config_of(config: dict[str, Any], reference: bool = False) -> dict[str, Any]:
+    """A trial policy's config: ``config`` with every map practised (``practice_below_slack`` lifted), no route
+    check of its own, and a budget of ``route_check_frames``; with ``reference`` (the third policy) the starts from
+    the minimum-time flight from its first batch (``spread_reference_after_solve`` false)."""
     cfg = PPOConfig.from_dict(config["ppo"])
     out = copy.deepcopy(config)
     budget = max(cfg.frames_per_batch, min(cfg.total_frames, cfg.route_check_frames))
     out["ppo"] = PPOConfig.from_dict({**out["ppo"], "practice_below_slack": None, "route_check": None,
                                       "total_frames": budget}).to_dict()
+    if reference:
+        out["env"]["spread_reference_after_solve"] = False
     return out
 
 
-def promote(path: Path) -> None:
-    """Move the run directory's files into ``PLAIN_DIR`` and the trial's (``TRIAL_DIR``) up in their place.
+def promote(path: Path, trial_name: str = TRIAL_DIR) -> None:
+    """Move the run directory's files into ``PLAIN_DIR`` and the kept trial's (``trial_name``: ``TRIAL_DIR`` or
+    ``REFERENCE_DIR``) up in their place.
 
-    Each step is a rename: the first policy's files gather in ``PLAIN_DIR.partial``, renamed ``PLAIN_DIR`` once all
-    are there, then the trial's move up and its directory goes. A promotion cut short is finished by calling this
-    again (``--resume`` does, :func:`finish_promotion`): nothing is lost or moved twice."""
-    plain, partial, trial = path / PLAIN_DIR, path / f"{PLAIN_DIR}.partial", path / TRIAL_DIR
+    Each step is a rename: the first policy's files (and a trial not kept) gather in ``PLAIN_DIR.partial``, renamed
+    ``PLAIN_DIR`` once all are there, then the trial's move up and its directory goes. A promotion cut short is
+    finished by calling this again (``--resume`` does, :func:`finish_promotion`): nothing is lost or moved twice."""
+    plain, partial, trial = path / PLAIN_DIR, path / f"{PLAIN_DIR}.partial", path / trial_name
     if not plain.exists():
         partial.mkdir(exist_ok=True)
         for entry in sorted(path.iterdir()):
-            if entry.name not in (PLAIN_DIR, partial.name, TRIAL_DIR):
+            if entry.name not in (PLAIN_DIR, partial.name, trial_name):
                 entry.rename(partial / entry.name)
         partial.rename(plain)
     if trial.exists():
@@ -190,11 +211,15 @@ def promote(path: Path) -> None:
 
 
 def finish_promotion(path: Path) -> bool:
-    """Finish a :func:`promote` of run directory ``path`` that was cut short (True), else do nothing (False)."""
+    """Finish a :func:`promote` of run directory ``path`` that was cut short (True), else do nothing (False).
+
+    A third policy (``REFERENCE_DIR``) trains only once the second's way was long, and a promotion moves the
+    second into ``PLAIN_DIR`` with the first: so where ``REFERENCE_DIR`` is there, it is the one moving up."""
+    trial_name = REFERENCE_DIR if (path / REFERENCE_DIR).is_dir() else TRIAL_DIR
     started = (path / f"{PLAIN_DIR}.partial").is_dir() or (
-        (path / PLAIN_DIR).is_dir() and (path / TRIAL_DIR).is_dir())
+        (path / PLAIN_DIR).is_dir() and (path / trial_name).is_dir())
     if started:
-        promote(path)
+        promote(path, trial_name)
     return started
 
 
