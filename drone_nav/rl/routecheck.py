@@ -143,16 +143,16 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
         trial_dir = run.path / name
         trial_ckpt = _latest(trial_dir)
         trial_config = trial_ckpt["config"] if trial_ckpt is not None else trial_config_of(config, reference)
-        second = _to_solve(trial_config, world, RunDir(trial_dir), trial_ckpt, opts)
-        if second.stopped:
-            assert second.ended is not None
-            return second.ended
-        if second.ckpt is None:
+        solve = _to_solve(trial_config, world, RunDir(trial_dir), trial_ckpt, opts)
+        if solve.stopped:
+            assert solve.ended is not None
+            return solve.ended
+        if solve.ckpt is None:
             record[name] = {"path_ratio": None, "solved_frames": None, "frames": _frames(_latest(trial_dir))}
             say(f"route check: the {name} policy did not solve the map: the first trains on")
             return _go_on(config, record, world, run, first.ckpt, opts)
-        ratio_b = _ratio(world, second.ckpt)
-        record[name] = _trial_record(second.ckpt, ratio_b)
+        ratio_b = _ratio(world, solve.ckpt)
+        record[name] = _trial_record(solve.ckpt, ratio_b)
         if ratio_b <= cfg.route_check:
             break
         if name == TRIAL_DIR and len(trials) > 1:
@@ -170,8 +170,8 @@ def train(config: dict[str, Any], world: World | MixedWorlds, run: RunDir, ckpt:
     kept = copy.deepcopy(trial_config)
     kept["ppo"]["total_frames"] = config["ppo"]["total_frames"]
     kept["route_check"] = record
-    second.ckpt["config"] = kept
-    save_checkpoint(trial_dir / "checkpoints" / "latest.pt", second.ckpt)
+    solve.ckpt["config"] = kept
+    save_checkpoint(trial_dir / "checkpoints" / "latest.pt", solve.ckpt)
     promote(run.path, name)
     return _go_on(kept, record, world, run, _latest(run.path), opts)
 
