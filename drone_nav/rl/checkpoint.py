@@ -32,6 +32,10 @@ REQUIRED = ("format", "version", "config", "world", "iteration", "frames", "acto
             "obs_stats", "rng", "history")
 CONFIG_REQUIRED = ("ppo", "env", "world_source")
 """Entries of the resolved run config (``config``) every checkpoint carries."""
+PRETRAINED = {"generalist": "generalist.pt"}
+"""Policies shipped with drone_nav, by name: files in ``assets/policies`` (how each was trained and what it flies:
+that folder's README). Wherever a checkpoint path is asked for (``eval --checkpoint``, ``--ensemble``,
+``train --init-from``, ``export``), a name here that is not also a file loads the shipped policy."""
 
 
 class CheckpointError(RuntimeError):
@@ -61,14 +65,31 @@ def save_checkpoint(path: str | os.PathLike[str], state: dict[str, Any]) -> None
     atomic_write(path, buf.getvalue())
 
 
+def pretrained_dir() -> Path:
+    """Folder of the shipped policies (:data:`PRETRAINED`): ``assets/policies`` (installed: ``drone_nav/assets``)."""
+    from drone_nav.airframe import assets_dir
+
+    return assets_dir() / "policies"
+
+
+def resolve_checkpoint(path: str | os.PathLike[str]) -> Path:
+    """``path`` itself, or the shipped file where ``path`` is the name of a :data:`PRETRAINED` policy and no file."""
+    given = Path(path)
+    if given.is_file() or str(path) not in PRETRAINED:
+        return given
+    return pretrained_dir() / PRETRAINED[str(path)]
+
+
 def load_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
     """Load a checkpoint safely (``torch.load(weights_only=True)``); ``config``/``world`` come back as dicts.
+    ``path`` may be a shipped policy's name (:data:`PRETRAINED`, e.g. ``"generalist"``).
 
     Raises :class:`CheckpointError` naming ``path`` when it is missing, unreadable, truncated or incomplete.
     """
-    path = Path(path)
+    path = resolve_checkpoint(path)
     if not path.is_file():
-        raise CheckpointError(f"checkpoint {path}: no such file")
+        names = ", ".join(sorted(PRETRAINED))
+        raise CheckpointError(f"checkpoint {path}: no such file (or name a shipped policy: {names})")
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # truncated zip, bad pickle, disallowed global: all mean "not a good checkpoint"

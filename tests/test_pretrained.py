@@ -1,0 +1,53 @@
+"""The policies shipped in assets/policies: found by name, loaded by today's code, and still flying worlds they
+never trained on (a change to the observation, the controller or the checkpoint layout that breaks them turns
+these red)."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import pytest
+
+from drone_nav.eval import main as eval_main
+from drone_nav.rl.checkpoint import PRETRAINED, CheckpointError, load_checkpoint, pretrained_dir, resolve_checkpoint
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_every_shipped_policy_is_a_checkpoint_and_its_readme_says_how_it_was_made() -> None:
+    readme = (pretrained_dir() / "README.md").read_text()
+    for name, file in PRETRAINED.items():
+        state = load_checkpoint(name)
+        assert resolve_checkpoint(name) == pretrained_dir() / file
+        assert f"`{file}`" in readme and f"--checkpoint {name}" in readme
+        # the README quotes the commit and the run it came from, and the figures measured with it
+        assert state["config"]["ppo"]["seed"] is not None
+    shipped = {p.name for p in pretrained_dir().glob("*.pt")}
+    assert shipped == set(PRETRAINED.values()), "a .pt in assets/policies that PRETRAINED does not name (or missing)"
+
+
+def test_a_file_of_that_name_comes_before_the_shipped_policy(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "generalist").write_bytes(b"not a checkpoint")
+    assert resolve_checkpoint("generalist") == Path("generalist")
+    with pytest.raises(CheckpointError, match="generalist is corrupt"):
+        load_checkpoint("generalist")
+
+
+def test_a_missing_checkpoint_names_the_shipped_policies(tmp_path: Path) -> None:
+    with pytest.raises(CheckpointError, match=re.escape("no such file (or name a shipped policy: generalist)")):
+        load_checkpoint(tmp_path / "nope.pt")
+    with pytest.raises(CheckpointError, match="no such file"):
+        load_checkpoint("generalists")  # near a name is not a name
+
+
+@pytest.mark.parametrize(("suite", "at_least"), [("paper", 5), ("handmade", 8)])
+def test_the_shipped_generalist_flies_worlds_it_never_trained_on(suite: str, at_least: int, tmp_path: Path) -> None:
+    out = tmp_path / "eval.json"
+    eval_main(["--checkpoint", "generalist", "--suite", str(ROOT / "eval" / "suites" / suite), "--episodes", "1",
+               "--json", str(out)])
+    worlds = json.loads(out.read_text())["pilots"]["policy"]["worlds"]
+    arrived = [w["name"] for w in worlds if w["success_rate"] == 1.0]
+    assert len(arrived) >= at_least, f"the shipped generalist arrived in {arrived} only, of {len(worlds)} {suite}"
