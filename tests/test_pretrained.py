@@ -4,7 +4,6 @@ these red)."""
 
 from __future__ import annotations
 
-import json
 import re
 from pathlib import Path
 
@@ -22,8 +21,8 @@ def test_every_shipped_policy_is_a_checkpoint_and_its_readme_says_how_it_was_mad
         state = load_checkpoint(name)
         assert resolve_checkpoint(name) == pretrained_dir() / file
         assert f"`{file}`" in readme and f"--checkpoint {name}" in readme
-        # the README quotes the commit and the run it came from, and the figures measured with it
-        assert state["config"]["ppo"]["seed"] is not None
+        # the README's commands are the ones that made it: the checkpoint's own seed
+        assert f"--seed {state['config']['ppo']['seed']}" in readme
     shipped = {p.name for p in pretrained_dir().glob("*.pt")}
     assert shipped == set(PRETRAINED.values()), "a .pt in assets/policies that PRETRAINED does not name (or missing)"
 
@@ -44,10 +43,8 @@ def test_a_missing_checkpoint_names_the_shipped_policies(tmp_path: Path) -> None
 
 
 @pytest.mark.parametrize(("suite", "at_least"), [("paper", 5), ("handmade", 8)])
-def test_the_shipped_generalist_flies_worlds_it_never_trained_on(suite: str, at_least: int, tmp_path: Path) -> None:
-    out = tmp_path / "eval.json"
-    eval_main(["--checkpoint", "generalist", "--suite", str(ROOT / "eval" / "suites" / suite), "--episodes", "1",
-               "--json", str(out)])
-    worlds = json.loads(out.read_text())["pilots"]["policy"]["worlds"]
+def test_the_shipped_generalist_flies_worlds_it_never_trained_on(suite: str, at_least: int) -> None:
+    doc = eval_main(["--checkpoint", "generalist", "--suite", str(ROOT / "eval" / "suites" / suite), "--episodes", "1"])
+    worlds = doc["pilots"]["policy"]["worlds"]
     arrived = [w["name"] for w in worlds if w["success_rate"] == 1.0]
     assert len(arrived) >= at_least, f"the shipped generalist arrived in {arrived} only, of {len(worlds)} {suite}"
