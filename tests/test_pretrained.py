@@ -36,15 +36,22 @@ def test_a_file_of_that_name_comes_before_the_shipped_policy(tmp_path: Path, mon
 
 
 def test_a_missing_checkpoint_names_the_shipped_policies(tmp_path: Path) -> None:
-    with pytest.raises(CheckpointError, match=re.escape("no such file (or name a shipped policy: generalist)")):
+    names = "generalist, generalist-2, generalist-3"
+    with pytest.raises(CheckpointError, match=re.escape(f"no such file (or name a shipped policy: {names})")):
         load_checkpoint(tmp_path / "nope.pt")
     with pytest.raises(CheckpointError, match="no such file"):
         load_checkpoint("generalists")  # near a name is not a name
 
 
-@pytest.mark.parametrize(("suite", "at_least"), [("paper", 5), ("handmade", 8)])
-def test_the_shipped_generalist_flies_worlds_it_never_trained_on(suite: str, at_least: int) -> None:
-    doc = eval_main(["--checkpoint", "generalist", "--suite", str(ROOT / "eval" / "suites" / suite), "--episodes", "1"])
+ENSEMBLE = ["generalist", "--ensemble", "generalist-2", "generalist-3"]
+"""The three shipped seeds flown as one (measured: all six paper worlds, eleven of the twelve hand-made; `generalist`
+alone: six and ten)."""
+
+
+@pytest.mark.parametrize(("pilot", "suite", "at_least"), [
+    (["generalist"], "paper", 5), (["generalist"], "handmade", 8), (ENSEMBLE, "paper", 5), (ENSEMBLE, "handmade", 10)])
+def test_the_shipped_generalists_fly_worlds_they_never_trained_on(pilot: list[str], suite: str, at_least: int) -> None:
+    doc = eval_main(["--checkpoint", *pilot, "--suite", str(ROOT / "eval" / "suites" / suite), "--episodes", "1"])
     worlds = doc["pilots"]["policy"]["worlds"]
     arrived = [w["name"] for w in worlds if w["success_rate"] == 1.0]
-    assert len(arrived) >= at_least, f"the shipped generalist arrived in {arrived} only, of {len(worlds)} {suite}"
+    assert len(arrived) >= at_least, f"{' '.join(pilot)} arrived in {arrived} only, of {len(worlds)} {suite}"

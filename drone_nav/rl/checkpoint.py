@@ -32,10 +32,12 @@ REQUIRED = ("format", "version", "config", "world", "iteration", "frames", "acto
             "obs_stats", "rng", "history")
 CONFIG_REQUIRED = ("ppo", "env", "world_source")
 """Entries of the resolved run config (``config``) every checkpoint carries."""
-PRETRAINED = {"generalist": "generalist.pt"}
+PRETRAINED = {"generalist": "generalist.pt", "generalist-2": "generalist-2.pt", "generalist-3": "generalist-3.pt"}
 """Policies shipped with drone_nav, by name: files in ``assets/policies`` (how each was trained and what it flies:
 that folder's README). Wherever a checkpoint path is asked for (``eval --checkpoint``, ``--ensemble``,
-``train --init-from``, ``export``), a name here that is not also a file loads the shipped policy."""
+``train --init-from``, ``export``), a name here that is not also a file loads the shipped policy. The three
+generalists are one recipe's seeds 0, 2 and 3, meant to fly as one: ``--checkpoint generalist --ensemble
+generalist-2 generalist-3``."""
 
 
 class CheckpointError(RuntimeError):
