@@ -40,6 +40,36 @@ def observation(cfg: EnvConfig, pos: np.ndarray, vel: np.ndarray, goal: np.ndarr
     return np.concatenate(parts, axis=1).astype(np.float32)
 
 
+def mirror_permutation(cfg: EnvConfig) -> np.ndarray:
+    """(obs_dim,) int: the observation of the world mirrored in the line x = y (the start-goal diagonal of the paper's
+    geometry, (0, 0) to (10, 10)) is ``obs[..., perm]``, and the mirrored action is ``action[..., ::-1]``.
+
+    Covers the whole layout :meth:`drone_nav.envs.core.NavCore.observe` builds: goal - pos and velocity (x and y
+    swap), the ``n_rays`` ranges and each ``ray_history`` block of range changes (ray k, at angle 2 pi k / n_rays,
+    becomes ray n_rays / 4 - k), the guide (x and y swap) and each tracked mover (dx, dy, vx, vy, gap: the pairs
+    swap).
+
+    Raises:
+        ValueError: a ranger layout whose ``n_rays`` is not a multiple of 4 (the mirrored rays would fall between
+            rays).
+    """
+    swap = [1, 0, 3, 2]
+    if cfg.obs_mode != "ranger":
+        return np.asarray(swap)
+    n = cfg.n_rays
+    if n % 4:
+        raise ValueError(f"the x = y mirror maps rays onto rays only when n_rays is a multiple of 4, got {n}")
+    rays = (n // 4 - np.arange(n)) % n
+    perm = swap + [4 + b * n + int(k) for b in range(1 + cfg.ray_history) for k in rays]
+    off = 4 + n * (1 + cfg.ray_history)
+    if cfg.obs_guide:
+        perm += [off + 1, off]
+        off += 2
+    for m in range(cfg.obs_movers):
+        perm += [off + 5 * m + i for i in (1, 0, 3, 2, 4)]
+    return np.asarray(perm)
+
+
 def ray_directions(n_rays: int) -> np.ndarray:
     """Unit horizontal ray directions, (n_rays, 3), from +x counter-clockwise."""
     a = 2.0 * np.pi * np.arange(n_rays) / n_rays

@@ -244,6 +244,10 @@ class ImitationConfig:
     17-19 % closer near cylinders and still flew the hand-made suite at 65.0 % against 71.7 % (train/README.md)."""
     clutter_gap: float = 0.5
     """Clearance below which ``clutter_weight`` starts to count, m."""
+    mirror: bool = False
+    """Fit every minibatch with a random half of its labels mirrored in the line x = y (observation permuted by
+    :func:`drone_nav.task.mirror_permutation`, action x and y swapped): the paper's geometry, (0, 0) to (10, 10), is
+    symmetric in that line and so is the teacher, so each label is two; at no extra cost per gradient step."""
     final_fit_steps: int = 0
     """After the last round's fit, this many more gradient steps on all the labels gathered, with the learning
     rate annealed from ``lr`` to 0 (cosine): the rounds' constant rate leaves the student where its last

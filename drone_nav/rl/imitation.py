@@ -59,19 +59,39 @@ def gap_weights(gap: torch.Tensor, weight: float, within: float) -> torch.Tensor
     return 1.0 + weight * (1.0 - gap / within).clamp(0.0, 1.0)
 
 
+class Mirror:
+    """The x = y mirror of standardised observations and of actions (:func:`drone_nav.task.mirror_permutation`):
+    raw observation ``loc + scale * x`` permuted, then standardised again."""
+
+    def __init__(self, perm: np.ndarray, loc: torch.Tensor, scale: torch.Tensor) -> None:
+        self.perm = torch.as_tensor(perm, dtype=torch.long)
+        self.loc, self.scale = loc, scale
+
+    def __call__(self, x: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Mirrored (standardised observations (M, D), actions (M, 2))."""
+        raw = x * self.scale + self.loc
+        return (raw[:, self.perm] - self.loc) / self.scale, y.flip(-1)
+
+
 def _fit(net: torch.nn.Module, opt: torch.optim.Optimizer, x: torch.Tensor, y: torch.Tensor, w: torch.Tensor | None,
          steps: int, minibatch: int, gen: torch.Generator,
-         schedule: torch.optim.lr_scheduler.LRScheduler | None = None) -> list[float]:
+         schedule: torch.optim.lr_scheduler.LRScheduler | None = None, mirror: Mirror | None = None) -> list[float]:
     """``steps`` Adam steps of the (``w``-weighted) squared error of ``net(x)`` against ``y`` on minibatches
-    drawn with replacement; ``schedule`` (if given) steps after each. Returns the losses."""
+    drawn with replacement; ``schedule`` (if given) steps after each; with ``mirror``, a random half of each
+    minibatch is mirrored. Returns the losses."""
     losses = []
     for _ in range(steps):
         b = torch.randint(len(x), (min(minibatch, len(x)),), generator=gen)
+        xb, yb = x[b], y[b]
+        if mirror is not None:
+            flip = torch.rand(len(b), generator=gen) < 0.5
+            xb, yb = xb.clone(), yb.clone()
+            xb[flip], yb[flip] = mirror(xb[flip], yb[flip])
         if w is not None:
             wb = w[b]
-            loss = ((net(x[b]) - y[b]).square().mean(-1) * wb).sum() / wb.sum()
+            loss = ((net(xb) - yb).square().mean(-1) * wb).sum() / wb.sum()
         else:
-            loss = torch.nn.functional.mse_loss(net(x[b]), y[b])
+            loss = torch.nn.functional.mse_loss(net(xb), yb)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
@@ -91,6 +111,11 @@ def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, i
         raise ConfigError(env_cfg, "obs_mode", "DAgger needs 'ranger': the 4-D paper observation cannot see obstacles")
     n = ppo_cfg.num_envs
     icfg.check_round(n)
+    if icfg.mirror:
+        try:
+            task.mirror_permutation(env_cfg)
+        except ValueError as err:
+            raise ConfigError(icfg, "mirror", str(err)) from err
     seed = ppo_cfg.seed
     if drone_cfg is None and eval_core is not None:  # fly the drone the evaluation flies
         drone_cfg = eval_core.drone_cfg
@@ -170,11 +195,13 @@ def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, i
         last = k == icfg.iterations - 1
         x_all, y_all = buf_obs[:size], buf_act[:size]
         w_all = buf_w[:size] if weighted else None
-        losses = _fit(net, opt, x_all, y_all, w_all, icfg.fit_steps, icfg.minibatch_size, gen)
+        mirror = Mirror(task.mirror_permutation(env_cfg), loc, scale) if icfg.mirror else None
+        losses = _fit(net, opt, x_all, y_all, w_all, icfg.fit_steps, icfg.minibatch_size, gen, mirror=mirror)
         final_losses = []
         if last and icfg.final_fit_steps:
             anneal = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=icfg.final_fit_steps, eta_min=0.0)
-            final_losses = _fit(net, opt, x_all, y_all, w_all, icfg.final_fit_steps, icfg.minibatch_size, gen, anneal)
+            final_losses = _fit(net, opt, x_all, y_all, w_all, icfg.final_fit_steps, icfg.minibatch_size, gen, anneal,
+                                mirror)
         t_fit = time.perf_counter() - t1
         frames += m
         wall += t_collect + t_fit
