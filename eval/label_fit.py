@@ -35,6 +35,7 @@ from drone_nav.rl.checkpoint import CheckpointError, load_checkpoint
 from drone_nav.rl.imitation import Mirror, _fit
 from drone_nav.rl.models import make_actor, mean_net
 from drone_nav.rl.policy import PolicyPilot
+from drone_nav.world.files import atomic_write
 from drone_nav.world.generate import add_movers
 
 HELD_OUT = 0.2
@@ -171,9 +172,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
            "envs": args.envs, "movers": args.movers, "fit_steps": args.fit_steps, "minibatch": args.minibatch,
            "rows": rows}
     if args.json:
-        tmp = args.json.with_suffix(args.json.suffix + ".tmp")
-        tmp.write_text(json.dumps(res, indent=2))
-        tmp.replace(args.json)
+        atomic_write(args.json, json.dumps(res, indent=2).encode())
     return res
 
 

@@ -84,6 +84,22 @@ eval_episodes = {eval_episodes}
 """
 
 
+def tiny_dagger_student(folder: Path) -> dict:
+    """A DAgger student trained in ``folder`` in a second: one round of 4 drones x 40 steps on the default world, 8
+    rays, the trace teacher at 5 m/s; its ``dagger.pt`` checkpoint, loaded (for the eval scripts that need a
+    student with a teacher)."""
+    from drone_nav.rl.checkpoint import load_checkpoint
+    from drone_nav.train import main
+
+    preset = folder / "dagger.toml"
+    preset.write_text(tiny_preset(total_frames=0).replace("[env]\n", "[env]\nobs_mode = \"ranger\"\nn_rays = 8\n")
+                      .replace("max_episode_steps = 40", "max_episode_steps = 300")
+                      + "[imitation]\niterations = 1\nsteps_per_iteration = 40\nfit_steps = 5\n"
+                      "[imitation.expert]\nlaw = \"trace\"\nspeed = 5.0\n")
+    main(["--preset-file", str(preset), "--run-dir", str(folder / "run"), "--no-progress"])
+    return load_checkpoint(folder / "run" / "checkpoints" / "dagger.pt")
+
+
 def weighted_dagger_round(world: object, monkeypatch: pytest.MonkeyPatch, **weights: float) -> tuple[object, dict]:
     """One tiny DAgger round (4 drones x 100 steps, 8 rays, the trace teacher at 5 m/s) on ``world`` with the
     ImitationConfig label ``weights`` given (e.g. ``mover_weight=4.0, mover_gap=1.5``): the (400,) weight tensor

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import eval_script, tiny_preset
+from conftest import eval_script, tiny_dagger_student
 
 from drone_nav.config.preset import imitation_configs
 from drone_nav.expert import ExpertPilot
-from drone_nav.rl.checkpoint import load_checkpoint
 from drone_nav.world import World
 
 
@@ -32,16 +31,7 @@ class _East(_Hover):
 
 @pytest.fixture(scope="module")
 def student(tmp_path_factory: pytest.TempPathFactory) -> dict:
-    from drone_nav.train import main
-
-    d = tmp_path_factory.mktemp("gap")
-    preset = d / "dagger.toml"
-    preset.write_text(tiny_preset(total_frames=0).replace("[env]\n", "[env]\nobs_mode = \"ranger\"\nn_rays = 8\n")
-                      .replace("max_episode_steps = 40", "max_episode_steps = 300")
-                      + "[imitation]\niterations = 1\nsteps_per_iteration = 40\nfit_steps = 5\n"
-                      "[imitation.expert]\nlaw = \"trace\"\nspeed = 5.0\n")
-    main(["--preset-file", str(preset), "--run-dir", str(d / "run"), "--no-progress"])
-    return load_checkpoint(d / "run" / "checkpoints" / "dagger.pt")
+    return tiny_dagger_student(tmp_path_factory.mktemp("gap"))
 
 
 def _world(movers: list[tuple[float, ...]]) -> World:

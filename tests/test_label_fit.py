@@ -6,24 +6,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import eval_script, tiny_preset
+from conftest import eval_script, tiny_dagger_student
 
-from drone_nav.rl.checkpoint import load_checkpoint
 from drone_nav.rl.policy import PolicyPilot
 
 
 @pytest.fixture(scope="module")
 def student(tmp_path_factory: pytest.TempPathFactory) -> dict:
-    from drone_nav.train import main
-
-    d = tmp_path_factory.mktemp("fit")
-    preset = d / "dagger.toml"
-    preset.write_text(tiny_preset(total_frames=0).replace("[env]\n", "[env]\nobs_mode = \"ranger\"\nn_rays = 8\n")
-                      .replace("max_episode_steps = 40", "max_episode_steps = 300")
-                      + "[imitation]\niterations = 1\nsteps_per_iteration = 40\nfit_steps = 5\n"
-                      "[imitation.expert]\nlaw = \"trace\"\nspeed = 5.0\n")
-    main(["--preset-file", str(preset), "--run-dir", str(d / "run"), "--no-progress"])
-    return load_checkpoint(d / "run" / "checkpoints" / "dagger.pt")
+    return tiny_dagger_student(tmp_path_factory.mktemp("fit"))
 
 
 def test_labels_split_by_drone_scored_as_the_student_flies_and_fitted(student: dict) -> None:
