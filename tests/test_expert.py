@@ -205,7 +205,8 @@ def test_expert_refuses_to_fly_before_reset() -> None:
                                                      (ExpertConfig, "guard_scales", (1.0, 1.5)),
                                                      (ImitationConfig, "beta_decay", 1.5),
                                                      (ImitationConfig, "critic_warmup", -1),
-                                                     (ImitationConfig, "final_fit_steps", -1)])
+                                                     (ImitationConfig, "final_fit_steps", -1),
+                                                     (ImitationConfig, "mirror", "yes")])
 def test_configs_reject_bad_values(cls: type, field: str, value: object) -> None:
     with pytest.raises(ConfigError, match=field):
         cls(**{field: value})

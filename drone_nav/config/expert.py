@@ -265,6 +265,8 @@ class ImitationConfig:
             raise base.ConfigError(self, "final_fit_steps", f"needs an integer >= 0, got {self.final_fit_steps!r}")
         if self.critic_warmup < 0:
             raise base.ConfigError(self, "critic_warmup", f"must be >= 0, got {self.critic_warmup}")
+        if not isinstance(self.mirror, bool):
+            raise base.ConfigError(self, "mirror", f"must be true or false, got {self.mirror!r}")
 
     def check_round(self, num_envs: int) -> None:
         """Raise ConfigError when ``max_samples`` cannot hold one round of ``num_envs`` drones."""
