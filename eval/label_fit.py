@@ -32,7 +32,7 @@ from drone_nav.envs.core import NavCore
 from drone_nav.envs.sources import world_source
 from drone_nav.expert import ExpertPilot
 from drone_nav.rl.checkpoint import CheckpointError, load_checkpoint
-from drone_nav.rl.imitation import Mirror, _fit
+from drone_nav.rl.imitation import Mirror, fit_labels
 from drone_nav.rl.models import make_actor, mean_net
 from drone_nav.rl.policy import PolicyPilot
 from drone_nav.world.files import atomic_write
@@ -105,7 +105,7 @@ def fit_networks(state: dict[str, Any], data: dict[str, np.ndarray], hidden: lis
         raise ValueError(f"{drones} drone(s) cannot be split into training and held-out labels: fly at least 2")
     masks = {"held_out": held, "held_out_near_mover": held & (data["mover_gap"] < 1.0),
              "held_out_near_post": held & (data["clearance"] < 0.5) & (data["mover_gap"] >= 1.0)}
-    tr = torch.as_tensor(~held)
+    x_tr, y_tr = x[torch.as_tensor(~held)], y[torch.as_tensor(~held)]
     rows = [{"network": "checkpoint", "hidden": list(pilot.ppo_cfg.hidden), "mirror": None,
              **_errors(mean_net(pilot.actor), x, y, {"train": ~held, **masks}, vmax)}]
     for h in hidden:
@@ -116,7 +116,7 @@ def fit_networks(state: dict[str, Any], data: dict[str, np.ndarray], hidden: lis
             opt = torch.optim.Adam(net.parameters(), lr=lr)
             t0 = time.perf_counter()
             m = Mirror(task.mirror_permutation(pilot.env_cfg), loc, scale) if mirrored else None
-            _fit(net, opt, x[tr], y[tr], None, fit_steps, minibatch, torch.Generator().manual_seed(seed), mirror=m)
+            fit_labels(net, opt, x_tr, y_tr, None, fit_steps, minibatch, torch.Generator().manual_seed(seed), mirror=m)
             rows.append({"network": "x".join(map(str, h)), "hidden": list(h), "mirror": mirrored,
                          "fit_s": round(time.perf_counter() - t0, 1),
                          **_errors(net, x, y, {"train": ~held, **masks}, vmax)})

@@ -100,10 +100,12 @@ def tiny_dagger_student(folder: Path) -> dict:
     return load_checkpoint(folder / "run" / "checkpoints" / "dagger.pt")
 
 
-def weighted_dagger_round(world: object, monkeypatch: pytest.MonkeyPatch, **weights: float) -> tuple[object, dict]:
-    """One tiny DAgger round (4 drones x 100 steps, 8 rays, the trace teacher at 5 m/s) on ``world`` with the
-    ImitationConfig label ``weights`` given (e.g. ``mover_weight=4.0, mover_gap=1.5``): the (400,) weight tensor
-    handed to the fit (None when unweighted) and the round's logged row."""
+def spied_dagger_round(world: object, monkeypatch: pytest.MonkeyPatch, env_cfg: object = None, stats: object = None,
+                       **fields: object) -> tuple[tuple[object, object], dict]:
+    """One tiny DAgger round (4 drones x 100 steps, 8 rays unless ``env_cfg`` says otherwise, the trace teacher at
+    5 m/s) on ``world`` with the ImitationConfig ``fields`` given (e.g. ``mover_weight=4.0, mover_gap=1.5``) and the
+    observation ``stats`` (a RunningStats, or None: no standardisation): what the round handed its one fit, the
+    (400,) label weights (None when unweighted) and the mirror (None when off), and the round's logged row."""
     import torch
     from torchrl.data import Bounded
 
@@ -113,23 +115,30 @@ def weighted_dagger_round(world: object, monkeypatch: pytest.MonkeyPatch, **weig
     from drone_nav.rl import imitation
     from drone_nav.rl.models import make_actor
 
-    seen: list[torch.Tensor | None] = []
-    fit = imitation._fit
+    seen: list[tuple[torch.Tensor | None, object]] = []
+    fit = imitation.fit_labels
 
     def spy(net, opt, x, y, w, *args, **kwargs):  # type: ignore[no-untyped-def]
-        seen.append(None if w is None else w.clone())
+        seen.append((None if w is None else w.clone(), kwargs.get("mirror")))
         return fit(net, opt, x, y, w, *args, **kwargs)
 
-    monkeypatch.setattr(imitation, "_fit", spy)
-    env_cfg = EnvConfig(obs_mode="ranger", n_rays=8, max_episode_steps=150)
+    monkeypatch.setattr(imitation, "fit_labels", spy)
+    env_cfg = EnvConfig(obs_mode="ranger", n_rays=8, max_episode_steps=150) if env_cfg is None else env_cfg
     ppo_cfg = PPOConfig(num_envs=4, frames_per_batch=400, minibatch_size=200, total_frames=400, seed=1)
     torch.manual_seed(0)
     actor = make_actor(ppo_cfg, env_cfg.obs_dim, Bounded(low=-1.0, high=1.0, shape=(2,), dtype=torch.float32))
     icfg = ImitationConfig(iterations=1, steps_per_iteration=100, fit_steps=2, minibatch_size=64, eval_every=0,
-                           **weights)
-    row = imitation.dagger(world, env_cfg, ppo_cfg, icfg, ExpertConfig(speed=5.0, law="trace"), actor, None,
+                           **fields)
+    row = imitation.dagger(world, env_cfg, ppo_cfg, icfg, ExpertConfig(speed=5.0, law="trace"), actor, stats,
                            progress=False).rounds[-1]
-    (w,) = seen
+    (handed,) = seen
+    return handed, row
+
+
+def weighted_dagger_round(world: object, monkeypatch: pytest.MonkeyPatch, **weights: float) -> tuple[object, dict]:
+    """:func:`spied_dagger_round` with the label ``weights`` given: the (400,) weight tensor handed to the fit (None
+    when unweighted) and the round's logged row."""
+    (w, _), row = spied_dagger_round(world, monkeypatch, **weights)
     return w, row
 
 

@@ -69,7 +69,7 @@ def test_mirror_permutation_refuses_rays_that_do_not_map_onto_rays() -> None:
 def test_dagger_fit_with_mirror_learns_each_label_and_its_mirror_image() -> None:
     """Labels at one observation only: fitted with ``mirror`` the student also gives the mirrored action at the
     mirrored observation; without, it does not."""
-    from drone_nav.rl.imitation import Mirror, _fit
+    from drone_nav.rl.imitation import Mirror, fit_labels
 
     cfg = EnvConfig(obs_mode="ranger", n_rays=8)
     perm = task.mirror_permutation(cfg)
@@ -83,7 +83,7 @@ def test_dagger_fit_with_mirror_learns_each_label_and_its_mirror_image() -> None
         torch.manual_seed(0)
         net = torch.nn.Sequential(torch.nn.Linear(cfg.obs_dim, 32), torch.nn.Tanh(), torch.nn.Linear(32, 2))
         opt = torch.optim.Adam(net.parameters(), lr=1e-2)
-        _fit(net, opt, x, y, None, 400, 32, torch.Generator().manual_seed(0),
+        fit_labels(net, opt, x, y, None, 400, 32, torch.Generator().manual_seed(0),
              mirror=Mirror(perm, loc, scale) if on else None)
         with torch.no_grad():
             outs[on] = (net(x[:1])[0], net(mirrored_x[None])[0])
@@ -107,34 +107,19 @@ def test_dagger_refuses_mirror_with_rays_that_do_not_map_onto_rays() -> None:
 def test_dagger_fits_through_the_mirror_only_when_asked(monkeypatch: pytest.MonkeyPatch, on: bool) -> None:
     """One tiny DAgger round (real flights, real teacher): ``ImitationConfig.mirror`` hands the fit the mirror of the
     run's own observation layout and standardisation; off, none."""
-    from torchrl.data import Bounded
+    from conftest import spied_dagger_round
 
-    import drone_nav.rl.imitation as imitation
-    from drone_nav.rl.models import make_actor
+    from drone_nav.rl.imitation import Mirror
     from drone_nav.rl.ppo import RunningStats
 
-    seen = []
-    fit = imitation._fit
-
-    def spy(*args: object, **kwargs: object) -> list[float]:
-        seen.append(kwargs.get("mirror"))
-        return fit(*args, **kwargs)  # type: ignore[arg-type]
-
-    monkeypatch.setattr(imitation, "_fit", spy)
     env_cfg = EnvConfig(obs_mode="ranger", n_rays=8, obs_guide=True)
-    ppo_cfg = PPOConfig(num_envs=2, frames_per_batch=20, minibatch_size=20, total_frames=20)
     world = generate(WorldConfig(style="random", count=8), np.random.default_rng(1))
-    actor = make_actor(ppo_cfg, env_cfg.obs_dim, Bounded(low=-1.0, high=1.0, shape=(2,), dtype=torch.float32))
     stats = RunningStats(env_cfg.obs_dim)
-    imitation.dagger(world, env_cfg, ppo_cfg, ImitationConfig(mirror=on, iterations=1, steps_per_iteration=10,
-                                                              fit_steps=2, minibatch_size=8, eval_every=0),
-                     ExpertConfig(law="trace"), actor, stats, progress=False)
-    assert len(seen) == 1
+    (_, m), _ = spied_dagger_round(world, monkeypatch, env_cfg=env_cfg, stats=stats, mirror=on)
     if not on:
-        assert seen[0] is None
+        assert m is None
         return
-    m = seen[0]
-    assert isinstance(m, imitation.Mirror)
+    assert isinstance(m, Mirror)
     np.testing.assert_array_equal(m.perm.numpy(), task.mirror_permutation(env_cfg))
     loc, scale = stats.loc_scale()
     torch.testing.assert_close(m.loc, loc)

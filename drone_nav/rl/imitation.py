@@ -73,19 +73,19 @@ class Mirror:
         return (raw[:, self.perm] - self.loc) / self.scale, y.flip(-1)
 
 
-def _fit(net: torch.nn.Module, opt: torch.optim.Optimizer, x: torch.Tensor, y: torch.Tensor, w: torch.Tensor | None,
-         steps: int, minibatch: int, gen: torch.Generator,
-         schedule: torch.optim.lr_scheduler.LRScheduler | None = None, mirror: Mirror | None = None) -> list[float]:
+def fit_labels(net: torch.nn.Module, opt: torch.optim.Optimizer, x: torch.Tensor, y: torch.Tensor,
+               w: torch.Tensor | None, steps: int, minibatch: int, gen: torch.Generator,
+               schedule: torch.optim.lr_scheduler.LRScheduler | None = None, mirror: Mirror | None = None
+               ) -> list[float]:
     """``steps`` Adam steps of the (``w``-weighted) squared error of ``net(x)`` against ``y`` on minibatches
     drawn with replacement; ``schedule`` (if given) steps after each; with ``mirror``, a random half of each
     minibatch is mirrored. Returns the losses."""
     losses = []
     for _ in range(steps):
         b = torch.randint(len(x), (min(minibatch, len(x)),), generator=gen)
-        xb, yb = x[b], y[b]
+        xb, yb = x[b], y[b]  # copies (index tensors gather), so mirroring them in place leaves x and y alone
         if mirror is not None:
             flip = torch.rand(len(b), generator=gen) < 0.5
-            xb, yb = xb.clone(), yb.clone()
             xb[flip], yb[flip] = mirror(xb[flip], yb[flip])
         if w is not None:
             wb = w[b]
@@ -111,9 +111,10 @@ def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, i
         raise ConfigError(env_cfg, "obs_mode", "DAgger needs 'ranger': the 4-D paper observation cannot see obstacles")
     n = ppo_cfg.num_envs
     icfg.check_round(n)
+    perm = None
     if icfg.mirror:
         try:
-            task.mirror_permutation(env_cfg)
+            perm = task.mirror_permutation(env_cfg)
         except ValueError as err:
             raise ConfigError(icfg, "mirror", str(err)) from err
     seed = ppo_cfg.seed
@@ -195,13 +196,13 @@ def dagger(world: World | WorldSource, env_cfg: EnvConfig, ppo_cfg: PPOConfig, i
         last = k == icfg.iterations - 1
         x_all, y_all = buf_obs[:size], buf_act[:size]
         w_all = buf_w[:size] if weighted else None
-        mirror = Mirror(task.mirror_permutation(env_cfg), loc, scale) if icfg.mirror else None
-        losses = _fit(net, opt, x_all, y_all, w_all, icfg.fit_steps, icfg.minibatch_size, gen, mirror=mirror)
+        mirror = None if perm is None else Mirror(perm, loc, scale)  # loc, scale: fixed from round 0 on
+        losses = fit_labels(net, opt, x_all, y_all, w_all, icfg.fit_steps, icfg.minibatch_size, gen, mirror=mirror)
         final_losses = []
         if last and icfg.final_fit_steps:
             anneal = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=icfg.final_fit_steps, eta_min=0.0)
-            final_losses = _fit(net, opt, x_all, y_all, w_all, icfg.final_fit_steps, icfg.minibatch_size, gen, anneal,
-                                mirror)
+            final_losses = fit_labels(net, opt, x_all, y_all, w_all, icfg.final_fit_steps, icfg.minibatch_size, gen,
+                                      anneal, mirror)
         t_fit = time.perf_counter() - t1
         frames += m
         wall += t_collect + t_fit
