@@ -45,9 +45,9 @@ def mirror_permutation(cfg: EnvConfig) -> np.ndarray:
     geometry, (0, 0) to (10, 10)) is ``obs[..., perm]``, and the mirrored action is ``action[..., ::-1]``.
 
     Covers the whole layout :meth:`drone_nav.envs.core.NavCore.observe` builds: goal - pos and velocity (x and y
-    swap), the ``n_rays`` ranges and each ``ray_history`` block of range changes (ray k, at angle 2 pi k / n_rays,
-    becomes ray n_rays / 4 - k), the guide (x and y swap) and each tracked mover (dx, dy, vx, vy, gap: the pairs
-    swap).
+    swap), the ``n_rays`` ranges, each ``ray_history`` block of range changes and the ``ray_predict`` scan (ray k,
+    at angle 2 pi k / n_rays, becomes ray n_rays / 4 - k), the guide (x and y swap) and each tracked mover (dx, dy,
+    vx, vy, gap: the pairs swap).
 
     Raises:
         ValueError: a ranger layout whose ``n_rays`` is not a multiple of 4 (the mirrored rays would fall between
@@ -60,8 +60,8 @@ def mirror_permutation(cfg: EnvConfig) -> np.ndarray:
     if n % 4:
         raise ValueError(f"the x = y mirror maps rays onto rays only when n_rays is a multiple of 4, got {n}")
     rays = (n // 4 - np.arange(n)) % n
-    perm = swap + [4 + b * n + int(k) for b in range(1 + cfg.ray_history) for k in rays]
-    off = 4 + n * (1 + cfg.ray_history)
+    perm = swap + [4 + b * n + int(k) for b in range(cfg.ray_blocks) for k in rays]
+    off = 4 + n * cfg.ray_blocks
     if cfg.obs_guide:
         perm += [off + 1, off]
         off += 2

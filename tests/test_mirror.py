@@ -29,11 +29,12 @@ def _mirrored(w: World) -> World:
 def test_the_mirrored_world_observes_the_permuted_observation() -> None:
     """Fly a drone in a world and its mirror image (commands mirrored): every step the mirrored drone's observation
     is the first one's permuted by ``mirror_permutation``: goal, velocity, 36 rays, two blocks of range history,
-    the guide and two tracked movers. Exact at the start; to the airframe's own asymmetry (Ixx != Iyy) after."""
+    the predicted scan, the guide and two tracked movers. Exact at the start; to the airframe's own asymmetry
+    (Ixx != Iyy) after."""
     from drone_nav.world.generate import add_movers
 
     cfg = EnvConfig(obs_mode="ranger", n_rays=36, ray_inflate=0.3555, ray_history=2, history_stride=2,
-                    obs_guide=True, obs_movers=2, start_noise=0.0)
+                    obs_guide=True, obs_movers=2, ray_predict=0.5, start_noise=0.0)
     wcfg = WorldConfig(style="random", count=30, moving=3, moving_speed=1.5)
     world = add_movers(wcfg, generate(WorldConfig(style="random", count=30), np.random.default_rng(5)),
                        np.random.default_rng(6))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -153,6 +154,36 @@ def test_tracked_movers_observation_refusals_and_a_world_without_movers() -> Non
     cfg = EnvConfig(obs_mode="ranger", n_rays=4, start_noise=0.0, obs_movers=2)
     obs = NavCore(_world([]), 2, env_cfg=cfg, seed=0).reset()
     np.testing.assert_array_equal(obs[:, 8:], np.tile([0.0, 0.0, 0.0, 0.0, 1.0], (2, 2)))
+
+
+def test_predicted_scan_sees_each_mover_where_it_will_be() -> None:
+    """EnvConfig.ray_predict: a second scan after the ranges, cast with every mover shifted by velocity x
+    ray_predict (the static posts where they are)."""
+    cfg = EnvConfig(obs_mode="ranger", n_rays=8, ray_range=6.0, ray_inflate=0.3, start_noise=0.0, ray_predict=0.5)
+    assert cfg.obs_dim == 4 + 2 * 8 and task.mirror_permutation(cfg).shape == (cfg.obs_dim,)
+    # A 0.3 m mover 4 m out on +x flying at the drone at 2 m/s (1 m nearer in 0.5 s), one 3 m out on +y flying
+    # along +x at 2 m/s (out of the +y ray in 0.5 s), and a static post 5 m out on -x.
+    w = _world([(4.0, 0.0, 0.3, 3.0, -2.0, 0.0), (0.0, 3.0, 0.3, 3.0, 2.0, 0.0)])
+    w = dataclasses.replace(w, cylinders=np.array([[-5.0, 0.0, 0.4, 3.0]]))
+    core = NavCore(w, 1, env_cfg=cfg, seed=0)
+    obs = core.reset()
+    now, ahead = obs[0, 4:12] * 6.0, obs[0, 12:20] * 6.0
+    x0 = core.sim.pos[0, 0]
+    assert now[0] == pytest.approx(4.0 - x0 - 0.6, abs=1e-5) and ahead[0] == pytest.approx(3.0 - x0 - 0.6, abs=1e-5)
+    assert now[2] == pytest.approx(3.0 - 0.6, abs=0.02) and ahead[2] == pytest.approx(6.0)  # gone from the ray
+    assert now[4] == pytest.approx(ahead[4]) == pytest.approx(x0 + 5.0 - 0.7, abs=1e-5)  # the post stays
+    # It is the present scan of the same world with the movers moved ahead by hand.
+    core._movers[..., :2] += 0.5 * core._movers[..., 2:4]
+    np.testing.assert_allclose(core.ranges()[0], obs[0, 12:20], atol=1e-6)
+    # Without movers the two scans agree; the config refuses what it cannot cast.
+    still = NavCore(dataclasses.replace(w, movers=np.zeros((0, 6))), 1, env_cfg=cfg, seed=0).reset()
+    np.testing.assert_array_equal(still[0, 4:12], still[0, 12:20])
+    from drone_nav.config import ConfigError
+
+    for bad in ({"ray_predict": -0.1}, {"ray_predict": 0.5, "ray_inflate": 0.0},
+                {"ray_predict": 0.5, "obs_mode": "paper"}):
+        with pytest.raises(ConfigError, match="ray_predict"):
+            EnvConfig(**{"obs_mode": "ranger", "ray_inflate": 0.3, **bad})
 
 
 def test_mover_gap_is_the_nearest_movers_surface_from_the_footprint() -> None:

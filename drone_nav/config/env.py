@@ -158,6 +158,12 @@ class EnvConfig:
     scan of ranges shows where a mover is, not where it goes."""
     history_stride: int = 5
     """Control steps per history interval (5 = 0.1 s at 50 Hz)."""
+    ray_predict: float = 0.0
+    """Ranger mode, s: also observe a predicted scan, the ``n_rays`` ranges cast with every moving cylinder where it
+    will be in ``ray_predict`` s at its present velocity (what an obstacle tracker extrapolates; the static cylinders
+    where they are), normalised as the ranges and appended after the range history. The present scan shows where a
+    mover is, this one where it goes, in the same geometry the policy avoids posts by; in a static world the two
+    are the same. 0: off. Needs the analytic rays (``ray_inflate`` > 0)."""
     arrive_speed: float | None = None
     """None: reaching the goal radius is arrival (the paper). A value: arrival also needs the horizontal
     speed at or below it, m/s, so the policy must stop at the goal instead of flying through it."""
@@ -262,6 +268,10 @@ class EnvConfig:
         base.non_negative_int(self, "ray_history")
         if self.ray_history and self.obs_mode != "ranger":
             raise base.ConfigError(self, "ray_history", "needs obs_mode 'ranger' (the paper observation has no rays)")
+        base.non_negative(self, "ray_predict")
+        if self.ray_predict and not (self.obs_mode == "ranger" and self.ray_inflate > 0):
+            raise base.ConfigError(self, "ray_predict", f"needs obs_mode 'ranger' and the analytic rays (ray_inflate "
+                                   f"> 0), got obs_mode {self.obs_mode!r} and ray_inflate {self.ray_inflate}")
         base.non_negative_int(self, "obs_movers")
         if self.obs_movers and self.obs_mode != "ranger":
             raise base.ConfigError(self, "obs_movers", "needs obs_mode 'ranger' (it is scaled by ray_range)")
@@ -290,7 +300,13 @@ class EnvConfig:
         return self.progress_distance == "geodesic" or self.spread_starts > 0 or self.obs_guide
 
     @property
+    def ray_blocks(self) -> int:
+        """Blocks of ``n_rays`` values in a ranger observation: the ranges, the ``ray_history`` blocks of range
+        changes and the predicted scan (``ray_predict`` > 0)."""
+        return 1 + self.ray_history + (self.ray_predict > 0)
+
+    @property
     def obs_dim(self) -> int:
         """Observation size."""
-        rays = self.n_rays * (1 + self.ray_history) if self.obs_mode == "ranger" else 0
+        rays = self.n_rays * self.ray_blocks if self.obs_mode == "ranger" else 0
         return 4 + rays + 2 * self.obs_guide + 5 * self.obs_movers

@@ -404,11 +404,24 @@ class NavCore:
         return circle_ray_distances(self.sim.pos, self._rays_xy, self._circles(self.env_cfg.ray_inflate),
                                     self.env_cfg.ray_range)
 
+    def predicted_ranges(self) -> np.ndarray:
+        """(N, n_rays) in [0, 1], the ``ray_predict`` observation: the ranges with every moving cylinder shifted by
+        its velocity times ``ray_predict`` s (the static ones where they are)."""
+        from drone_nav.envs.rays import circle_ray_distances
+
+        cfg = self.env_cfg
+        circles = self._circles(cfg.ray_inflate)  # a copy: static slots, then the movers'
+        if self._movers.shape[1]:
+            circles[:, self._cyl.shape[1]:, :2] += cfg.ray_predict * self._movers[..., 2:4]
+        dist = circle_ray_distances(self.sim.pos, self._rays_xy, circles, cfg.ray_range)
+        return task.normalise_ranges(dist, cfg.ray_range)
+
     def observe(self, fresh: np.ndarray | None = None) -> np.ndarray:
         """True observations (N, obs_dim) float32 (see :func:`drone_nav.task.observation`; with
         ``ray_history``, the range changes against the stored scans, which for the ``fresh`` (N,) bool
-        environments are first set to the present scan); what the policy gets from :meth:`reset` /
-        :meth:`step` adds the configured noise, latency and sensor rates."""
+        environments are first set to the present scan; with ``ray_predict``, the predicted scan after them);
+        what the policy gets from :meth:`reset` / :meth:`step` adds the configured noise, latency and sensor
+        rates."""
         cfg = self.env_cfg
         ranges = self.ranges() if cfg.obs_mode == "ranger" else None
         obs = task.observation(cfg, self.sim.pos, self.sim.vel, self.goal, ranges)
@@ -419,6 +432,8 @@ class NavCore:
             # _scans[:, k - 1] is the scan of k steps ago (pushed after each step's observation).
             then = self._scans[:, cfg.history_stride - 1::cfg.history_stride]  # (N, ray_history, n_rays)
             parts.append((ranges[:, None, :] - then).reshape(len(obs), -1))  # type: ignore[index]
+        if cfg.ray_predict:
+            parts.append(self.predicted_ranges())
         if cfg.obs_guide:
             parts.append(self.guide())
         if cfg.obs_movers:

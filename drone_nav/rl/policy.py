@@ -126,7 +126,7 @@ class EnsembleError(ValueError):
 
 
 POLICY_INTERFACE = ("obs_mode", "n_rays", "ray_range", "ray_inflate", "ray_history", "history_stride", "obs_guide",
-                    "obs_movers", "geodesic_margin", "geodesic_weight", "max_command_speed")
+                    "obs_movers", "ray_predict", "geodesic_margin", "geodesic_weight", "max_command_speed")
 """The :class:`EnvConfig` fields that decide what a policy observes (its layout, ray geometry, the guide's field)
 and what its action means (the command scale): policies fly as one ensemble only where these agree. The rest
 (episode length, starts, rewards, randomisation) is the task, not the policy."""
