@@ -163,7 +163,8 @@ class EnvConfig:
     will be in ``ray_predict`` s at its present velocity (what an obstacle tracker extrapolates; the static cylinders
     where they are), normalised as the ranges and appended after the range history. The present scan shows where a
     mover is, this one where it goes, in the same geometry the policy avoids posts by; in a static world the two
-    are the same. 0: off. Needs the analytic rays (``ray_inflate`` > 0)."""
+    are the same (range noise, ``RandomizationConfig``, perturbs the present scan only). 0: off. Needs the analytic
+    rays (``ray_inflate`` > 0)."""
     arrive_speed: float | None = None
     """None: reaching the goal radius is arrival (the paper). A value: arrival also needs the horizontal
     speed at or below it, m/s, so the policy must stop at the goal instead of flying through it."""
