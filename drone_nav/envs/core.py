@@ -432,8 +432,8 @@ class NavCore:
             # _scans[:, k - 1] is the scan of k steps ago (pushed after each step's observation).
             then = self._scans[:, cfg.history_stride - 1::cfg.history_stride]  # (N, ray_history, n_rays)
             parts.append((ranges[:, None, :] - then).reshape(len(obs), -1))  # type: ignore[index]
-        if cfg.ray_predict:
-            parts.append(self.predicted_ranges())
+        if cfg.ray_predict:  # without mover slots the predicted scan is the present one
+            parts.append(self.predicted_ranges() if self._movers.shape[1] else ranges)
         if cfg.obs_guide:
             parts.append(self.guide())
         if cfg.obs_movers:
