@@ -105,7 +105,8 @@ def fit_networks(state: dict[str, Any], data: dict[str, np.ndarray], hidden: lis
         raise ValueError(f"{drones} drone(s) cannot be split into training and held-out labels: fly at least 2")
     masks = {"held_out": held, "held_out_near_mover": held & (data["mover_gap"] < 1.0),
              "held_out_near_post": held & (data["clearance"] < 0.5) & (data["mover_gap"] >= 1.0)}
-    x_tr, y_tr = x[torch.as_tensor(~held)], y[torch.as_tensor(~held)]
+    tr = torch.as_tensor(~held)
+    x_tr, y_tr = x[tr], y[tr]
     rows = [{"network": "checkpoint", "hidden": list(pilot.ppo_cfg.hidden), "mirror": None,
              **_errors(mean_net(pilot.actor), x, y, {"train": ~held, **masks}, vmax)}]
     for h in hidden:

@@ -85,7 +85,7 @@ def test_dagger_fit_with_mirror_learns_each_label_and_its_mirror_image() -> None
         net = torch.nn.Sequential(torch.nn.Linear(cfg.obs_dim, 32), torch.nn.Tanh(), torch.nn.Linear(32, 2))
         opt = torch.optim.Adam(net.parameters(), lr=1e-2)
         fit_labels(net, opt, x, y, None, 400, 32, torch.Generator().manual_seed(0),
-             mirror=Mirror(perm, loc, scale) if on else None)
+                   mirror=Mirror(perm, loc, scale) if on else None)
         with torch.no_grad():
             outs[on] = (net(x[:1])[0], net(mirrored_x[None])[0])
     np.testing.assert_allclose(outs[True][0], [0.8, -0.4], atol=0.05)

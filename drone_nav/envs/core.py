@@ -397,24 +397,20 @@ class NavCore:
         dist, _ = self.sim.batch.ray(pnt, self._rays, geomgroup=self._ray_groups, flg_static=True)
         return task.normalise_ranges(dist, self.env_cfg.ray_range)
 
-    def _inflated_ranges(self) -> np.ndarray:
-        """Distances (N, n_rays) m to the cylinders (static and moving) grown by ``ray_inflate``; -1: none."""
+    def _inflated_ranges(self, ahead: float = 0.0) -> np.ndarray:
+        """Distances (N, n_rays) m to the cylinders (static and moving) grown by ``ray_inflate``, every moving one
+        shifted by its velocity times ``ahead`` s; -1: none."""
         from drone_nav.envs.rays import circle_ray_distances
 
-        return circle_ray_distances(self.sim.pos, self._rays_xy, self._circles(self.env_cfg.ray_inflate),
-                                    self.env_cfg.ray_range)
+        circles = self._circles(self.env_cfg.ray_inflate)  # a copy: static slots, then the movers'
+        if ahead and self._movers.shape[1]:
+            circles[:, self._cyl.shape[1]:, :2] += ahead * self._movers[..., 2:4]
+        return circle_ray_distances(self.sim.pos, self._rays_xy, circles, self.env_cfg.ray_range)
 
     def predicted_ranges(self) -> np.ndarray:
         """(N, n_rays) in [0, 1], the ``ray_predict`` observation: the ranges with every moving cylinder shifted by
         its velocity times ``ray_predict`` s (the static ones where they are)."""
-        from drone_nav.envs.rays import circle_ray_distances
-
-        cfg = self.env_cfg
-        circles = self._circles(cfg.ray_inflate)  # a copy: static slots, then the movers'
-        if self._movers.shape[1]:
-            circles[:, self._cyl.shape[1]:, :2] += cfg.ray_predict * self._movers[..., 2:4]
-        dist = circle_ray_distances(self.sim.pos, self._rays_xy, circles, cfg.ray_range)
-        return task.normalise_ranges(dist, cfg.ray_range)
+        return task.normalise_ranges(self._inflated_ranges(self.env_cfg.ray_predict), self.env_cfg.ray_range)
 
     def observe(self, fresh: np.ndarray | None = None) -> np.ndarray:
         """True observations (N, obs_dim) float32 (see :func:`drone_nav.task.observation`; with
