@@ -8,8 +8,14 @@ its observation standardisation, DAgger's own fit: Adam, minibatches drawn with 
 error (action units; the RMS command error in m/s beside it) on the training and the held-out labels, and on the
 held-out labels within 1 m of a mover and within 0.5 m of a post; the checkpoint's own network first.
 
+``--mixture K`` also fits, per size, a mixture density network (K Gaussian components over the command, fitted by
+their negative log-likelihood) and scores the mean of its most probable component, the command such a student would
+fly, and (``best_component``) the nearest component mean with at least 5 % of the weight: if the teacher's labels are
+multimodal where it dodges (pass ahead or behind a mover) and a squared-error fit averages the modes, these are the
+errors that fall.
+
     python eval/label_fit.py --checkpoint runs/X/checkpoints/best.pt --hidden 256x256 512x512 --mirror \\
-        --steps 2000 --movers 4 --fit-steps 12000 --json fit.json
+        --steps 2000 --movers 4 --fit-steps 12000 --mixture 3 --json fit.json
 """
 
 from __future__ import annotations
@@ -23,7 +29,9 @@ from typing import Any
 
 import numpy as np
 import torch
+from torch import nn
 from torchrl.data import Bounded
+from torchrl.modules import MLP
 
 from drone_nav import task
 from drone_nav.config.preset import imitation_configs
@@ -33,13 +41,64 @@ from drone_nav.envs.sources import world_source
 from drone_nav.expert import ExpertPilot
 from drone_nav.rl.checkpoint import CheckpointError, load_checkpoint
 from drone_nav.rl.imitation import Mirror, fit_labels
-from drone_nav.rl.models import make_actor, mean_net
+from drone_nav.rl.models import ACTIVATIONS, make_actor, mean_net
 from drone_nav.rl.policy import PolicyPilot
 from drone_nav.world.files import atomic_write
 from drone_nav.world.generate import add_movers
 
 HELD_OUT = 0.2
 """Share of the drones whose labels are held out."""
+MIN_WEIGHT = 0.05
+"""A mixture component counts for ``best_component`` from this weight on."""
+
+
+class MixtureNet(nn.Module):
+    """An MLP giving K Gaussian components over the 2-D command: ``forward`` returns (logits (M, K), means (M, K, 2),
+    log-stds (M, K, 2)); called as a command net (:meth:`mode`) it flies the most probable component's mean."""
+
+    def __init__(self, obs_dim: int, hidden: tuple[int, ...], k: int, activation: type[nn.Module]) -> None:
+        super().__init__()
+        self.k = k
+        self.body = MLP(in_features=obs_dim, out_features=5 * k, num_cells=list(hidden), activation_class=activation)
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        out = self.body(x)
+        logits, mu, log_std = out[:, :self.k], out[:, self.k:3 * self.k], out[:, 3 * self.k:]
+        return logits, mu.reshape(-1, self.k, 2), log_std.reshape(-1, self.k, 2).clamp(-7.0, 2.0)
+
+    def nll(self, x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+        """Mean negative log-likelihood of the commands ``y`` (M, 2)."""
+        logits, mu, log_std = self(x)
+        comp = torch.distributions.Independent(torch.distributions.Normal(mu, log_std.exp()), 1)
+        mix = torch.distributions.MixtureSameFamily(torch.distributions.Categorical(logits=logits), comp)
+        return -mix.log_prob(y).mean()
+
+    def mode(self, x: torch.Tensor) -> torch.Tensor:
+        """(M, 2): the mean of each row's most probable component."""
+        logits, mu, _ = self(x)
+        return mu[torch.arange(len(x)), logits.argmax(-1)]
+
+    def best(self, x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+        """(M,): the squared error (mean over the 2 axes) of the component mean nearest ``y`` among those with
+        at least :data:`MIN_WEIGHT` of the weight."""
+        logits, mu, _ = self(x)
+        err = (mu - y[:, None, :]).square().mean(-1)
+        return torch.where(logits.softmax(-1) >= MIN_WEIGHT, err, torch.inf).min(-1).values
+
+
+def fit_mixture(net: MixtureNet, x: torch.Tensor, y: torch.Tensor, steps: int, minibatch: int, lr: float,
+                gen: torch.Generator) -> list[float]:
+    """``steps`` Adam steps of the negative log-likelihood on minibatches drawn with replacement (as DAgger's fit)."""
+    opt = torch.optim.Adam(net.parameters(), lr=lr)
+    losses = []
+    for _ in range(steps):
+        b = torch.randint(len(x), (min(minibatch, len(x)),), generator=gen)
+        loss = net.nll(x[b], y[b])
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        losses.append(float(loss.detach()))
+    return losses
 
 
 def collect(state: dict[str, Any], steps: int, envs: int, movers: int = 0, moving_speed: float = 2.0,
@@ -80,20 +139,26 @@ def collect(state: dict[str, Any], steps: int, envs: int, movers: int = 0, movin
 def _errors(net: torch.nn.Module, x: torch.Tensor, y: torch.Tensor, masks: dict[str, np.ndarray],
             vmax: float) -> dict[str, Any]:
     with torch.no_grad():
-        err = (net(x) - y).square().mean(-1).numpy()
+        if isinstance(net, MixtureNet):
+            err, best = (net.mode(x) - y).square().mean(-1).numpy(), net.best(x, y).numpy()
+        else:
+            err, best = (net(x) - y).square().mean(-1).numpy(), None
     out: dict[str, Any] = {}
     for name, m in masks.items():
         mse = float(err[m].mean()) if m.any() else None
         out[name] = {"labels": int(m.sum()), "mse": mse,
                      "rms_command_error_mps": None if mse is None else float(np.sqrt(2.0 * mse) * vmax)}
+        if best is not None:
+            out[name]["best_component_mse"] = float(best[m].mean()) if m.any() else None
     return out
 
 
 def fit_networks(state: dict[str, Any], data: dict[str, np.ndarray], hidden: list[tuple[int, ...]],
                  mirror: bool = False, fit_steps: int = 12000, minibatch: int = 1024, lr: float = 1e-3,
-                 seed: int = 0) -> list[dict[str, Any]]:
-    """Fit a fresh network of each size in ``hidden`` (and, with ``mirror``, each again through the mirror) on the
-    training drones' labels of ``data`` (:func:`collect`); their errors and the checkpoint's own network's."""
+                 seed: int = 0, mixtures: tuple[int, ...] = ()) -> list[dict[str, Any]]:
+    """Fit a fresh network of each size in ``hidden`` (and, with ``mirror``, each again through the mirror; and a
+    :class:`MixtureNet` of each size with each component count in ``mixtures``) on the training drones' labels of
+    ``data`` (:func:`collect`); their errors and the checkpoint's own network's."""
     pilot = PolicyPilot.from_state(state)
     vmax = pilot.env_cfg.max_command_speed
     loc, scale = pilot.loc, pilot.scale
@@ -121,6 +186,14 @@ def fit_networks(state: dict[str, Any], data: dict[str, np.ndarray], hidden: lis
             rows.append({"network": "x".join(map(str, h)), "hidden": list(h), "mirror": mirrored,
                          "fit_s": round(time.perf_counter() - t0, 1),
                          **_errors(net, x, y, {"train": ~held, **masks}, vmax)})
+        for k in mixtures:
+            torch.manual_seed(seed)
+            mdn = MixtureNet(pilot.env_cfg.obs_dim, tuple(h), k, ACTIVATIONS[pilot.ppo_cfg.activation])
+            t0 = time.perf_counter()
+            fit_mixture(mdn, x_tr, y_tr, fit_steps, minibatch, lr, torch.Generator().manual_seed(seed))
+            rows.append({"network": "x".join(map(str, h)) + f" mdn{k}", "hidden": list(h), "mirror": False,
+                         "components": k, "fit_s": round(time.perf_counter() - t0, 1),
+                         **_errors(mdn, x, y, {"train": ~held, **masks}, vmax)})
     return rows
 
 
@@ -145,6 +218,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--moving-speed", type=float, default=2.0)
     ap.add_argument("--fit-steps", type=int, default=12000)
     ap.add_argument("--minibatch", type=int, default=1024)
+    ap.add_argument("--mixture", type=int, nargs="*", default=[],
+                    help="also fit a mixture density network of each size with this many components")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", type=Path)
     args = ap.parse_args(argv)
@@ -153,13 +228,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             ap.error(f"--{flag.replace('_', '-')} must be >= 1, got {getattr(args, flag)}")
     if args.movers < 0:
         ap.error(f"--movers must be >= 0, got {args.movers}")
+    if any(k < 2 for k in args.mixture):
+        ap.error(f"--mixture needs at least 2 components, got {args.mixture}")
     try:
         state = load_checkpoint(args.checkpoint)
         sets = [collect(state, args.steps, args.envs, 0, seed=args.seed)]
         if args.movers:
             sets.append(collect(state, args.steps, args.envs, args.movers, args.moving_speed, args.seed + 1))
         data = {k: np.concatenate([s[k] for s in sets]) for k in sets[0]}
-        rows = fit_networks(state, data, args.hidden, args.mirror, args.fit_steps, args.minibatch, seed=args.seed)
+        rows = fit_networks(state, data, args.hidden, args.mirror, args.fit_steps, args.minibatch, seed=args.seed,
+                            mixtures=tuple(args.mixture))
     except (ValueError, OSError, CheckpointError) as err:
         ap.error(str(err))
     print(f"{'network':<14}{'mirror':>7}{'train':>10}{'held out':>10}{'near mover':>12}{'near post':>11}"
@@ -169,9 +247,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                  for k in ("train", "held_out", "held_out_near_mover", "held_out_near_post")]
         print(f"{r['network']:<14}{r['mirror']!s:>7}{cells[0]:>10}{cells[1]:>10}{cells[2]:>12}{cells[3]:>11}"
               f"   ({r['held_out']['rms_command_error_mps']:.2f} m/s held out)")
+        if "components" in r:  # the nearest component's error: what a perfect choice among the modes would fly
+            best = [f"{r[k]['best_component_mse']:.5f}" if r[k]["best_component_mse"] is not None else "-"
+                    for k in ("train", "held_out", "held_out_near_mover", "held_out_near_post")]
+            print(f"{'  best comp.':<14}{'':>7}{best[0]:>10}{best[1]:>10}{best[2]:>12}{best[3]:>11}")
     res = {"checkpoint": str(args.checkpoint), "labels": len(data["act"]), "steps": args.steps,
            "envs": args.envs, "movers": args.movers, "fit_steps": args.fit_steps, "minibatch": args.minibatch,
-           "rows": rows}
+           "mixture": args.mixture, "rows": rows}
     if args.json:
         atomic_write(args.json, json.dumps(res, indent=2).encode())
     return res

@@ -45,3 +45,14 @@ def test_a_student_without_a_teacher_is_refused(student: dict) -> None:
     fit = eval_script("label_fit")
     with pytest.raises(ValueError, match="no \\[imitation\\] table"):
         fit.collect({**student, "config": {**student["config"], "imitation": None}}, 2, 2)
+
+
+def test_a_mixture_density_network_is_scored_by_its_likeliest_and_its_nearest_component(student: dict) -> None:
+    fit = eval_script("label_fit")
+    data = fit.collect(student, 30, 5, movers=2, seed=1)
+    rows = fit.fit_networks(student, data, [(16,)], fit_steps=200, minibatch=64, lr=3e-3, mixtures=(3,))
+    mdn = rows[-1]
+    assert mdn["network"] == "16 mdn3" and mdn["components"] == 3
+    for part in ("train", "held_out"):  # the likeliest component is one of those the nearest is chosen from
+        assert mdn[part]["best_component_mse"] <= mdn[part]["mse"] + 1e-9
+    assert mdn["train"]["mse"] < 0.5 * rows[0]["train"]["mse"]  # it fits, as the squared-error network does

@@ -19,7 +19,8 @@ from drone_nav.config.ppo import PPOConfig
 
 ACTION_DIM = 2
 """Horizontal velocity command (vx, vy)."""
-_ACTIVATIONS: dict[str, type[nn.Module]] = {"relu": nn.ReLU, "tanh": nn.Tanh}
+ACTIVATIONS: dict[str, type[nn.Module]] = {"relu": nn.ReLU, "tanh": nn.Tanh}
+"""The hidden layers' activation class per ``PPOConfig.activation``."""
 
 
 class GaussianHead(nn.Module):
@@ -48,7 +49,7 @@ class GaussianHead(nn.Module):
 
 def _mlp(cfg: PPOConfig, obs_dim: int, out: int, last_gain: float) -> nn.Module:
     net = MLP(in_features=obs_dim, out_features=out, num_cells=list(cfg.hidden),
-              activation_class=_ACTIVATIONS[cfg.activation])
+              activation_class=ACTIVATIONS[cfg.activation])
     gain = nn.init.calculate_gain(cfg.activation)
     linears = [m for m in net.modules() if isinstance(m, nn.Linear)]
     for i, layer in enumerate(linears):  # orthogonal init, small last layer (CleanRL / sota PPO habit)
