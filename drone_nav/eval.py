@@ -93,6 +93,14 @@ class EvalArgs:
     rays, guide, command scale, drone); the task flown is --checkpoint's."""
     ensemble_reduce: Literal["mean", "median"] = "mean"
     """How --ensemble combines the actions, element-wise."""
+    shield: bool = False
+    """Fly the policy behind the safety shield (``drone_nav.shield.SafetyShield``, the default ``ShieldConfig``): each
+    command is predicted 1 s ahead against the movers within 6 m (positions, velocities, radii: what an on-board
+    tracker reports) and 0.5 s against the posts along the range rays, and where it would come within 0.1 m of a
+    mover or reach a post, replaced by the nearest command that keeps clear of both. Needs the analytic rays."""
+    shield_posts: bool = True
+    """With --shield, replace commands that would reach a post too (--no-shield-posts: only those heading into a
+    mover)."""
     baseline: Literal["pid", "expert"] | None = None
     """Also (or only) fly a classical pilot: pid = planner + PID tracker (the paper's baseline), expert = the
     privileged map-aware cost-to-go expert (the DAgger teacher)."""
@@ -170,6 +178,10 @@ def _parse(argv: Sequence[str] | None) -> EvalArgs:
         raise UsageError("--checkpoint", "give --checkpoint and/or --baseline pid|expert")
     if args.ensemble and args.checkpoint is None:
         raise UsageError("--ensemble", "needs --checkpoint (the first policy of the ensemble)")
+    if args.shield and args.checkpoint is None:
+        raise UsageError("--shield", "needs --checkpoint (the shield guards the policy's commands)")
+    if not args.shield_posts and not args.shield:
+        raise UsageError("--no-shield-posts", "needs --shield")
     if args.episodes < 1:
         raise UsageError("--episodes", f"must be >= 1, got {args.episodes}")
     check_number("--hold", args.hold, ">= 0 s")
@@ -406,7 +418,18 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         titles["policy"] = pilot_title("policy", imitation=all(taught))
         if args.ensemble:
             titles["policy"] = f"{titles['policy']}, {args.ensemble_reduce} of {len(configs)}"
+        if args.shield:
+            from drone_nav.config.shield import ShieldConfig
+            from drone_nav.shield import SafetyShield
+
+            shield = SafetyShield(policy, ShieldConfig(guard_posts=args.shield_posts))
+            pilots["policy"] = shield
+            meta["shield"] = dataclasses.asdict(shield.cfg)
+            titles["policy"] += ", safety shield" if args.shield_posts else ", mover shield"
         env_cfg = policy.env_cfg.for_evaluation()  # from the world's start, whatever training did
+        if args.shield and env_cfg.ray_inflate <= 0:
+            raise UsageError("--shield", "the shield checks the posts along the analytic rays, but this policy was "
+                             f"trained with MuJoCo's (ray_inflate = {env_cfg.ray_inflate})")
         drone_cfg = policy.drone_cfg  # every pilot flies the drone the policy was trained on
         fallback = policy.world
         meta["checkpoint"] = str(args.checkpoint)
@@ -508,6 +531,9 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
                 first_flights[label] = flights
         overall = _overall(rows)
         doc["pilots"][label] = {"overall": overall, "worlds": rows}
+        if getattr(pilot, "shielded", None) is not None:  # the safety shield: how often it stepped in
+            doc["pilots"][label]["shield"] = {"commands_checked": pilot.commands, "commands_replaced": pilot.shielded,
+                                              "replaced_for_posts": pilot.for_posts}
         print(_table(f"{label}: {titles[label]}", rows, overall))
     primary = "policy" if "policy" in pilots else "baseline"
     doc["overall"] = doc["pilots"][primary]["overall"]

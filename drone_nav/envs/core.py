@@ -407,6 +407,19 @@ class NavCore:
             circles[:, self._cyl.shape[1]:, :2] += ahead * self._movers[..., 2:4]
         return circle_ray_distances(self.sim.pos, self._rays_xy, circles, self.env_cfg.ray_range)
 
+    def static_scan(self) -> np.ndarray:
+        """Distances (N, n_rays) m along the range rays (:func:`drone_nav.task.ray_directions`) to the static
+        cylinders grown by ``ray_inflate``, the movers left out; inf where none lies within ``ray_range``. Needs the
+        analytic rays (``ray_inflate`` > 0)."""
+        from drone_nav.envs.rays import circle_ray_distances
+
+        if self.env_cfg.ray_inflate <= 0:
+            raise ValueError("static_scan needs the analytic rays (EnvConfig.ray_inflate > 0), got ray_inflate = "
+                             f"{self.env_cfg.ray_inflate}")
+        static = self._circles(self.env_cfg.ray_inflate)[:, :self._cyl.shape[1]]
+        dist = circle_ray_distances(self.sim.pos, self._rays_xy, static, self.env_cfg.ray_range)
+        return np.where(dist < 0, np.inf, dist)
+
     def predicted_ranges(self) -> np.ndarray:
         """(N, n_rays) in [0, 1], the ``ray_predict`` observation: the ranges with every moving cylinder shifted by
         its velocity times ``ray_predict`` s (the static ones where they are)."""
