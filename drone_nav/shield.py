@@ -60,8 +60,9 @@ class SafetyShield:
         return getattr(self.pilot, name)
 
     def reset(self, core: Any, ids: np.ndarray) -> None:
-        """Reset the wrapped pilot's drones ``ids``; refuses a world with movers whose rays are MuJoCo's (the
-        shield checks the posts along the analytic rays, :meth:`~drone_nav.envs.core.NavCore.static_scan`)."""
+        """Reset the wrapped pilot's drones ``ids``; refuses a ``core`` with MuJoCo's rays (the shield checks the
+        posts along the analytic rays, :meth:`~drone_nav.envs.core.NavCore.static_scan`) and one whose velocity loop
+        it cannot model."""
         if core.env_cfg.ray_inflate <= 0:
             raise ValueError("SafetyShield needs the analytic rays (EnvConfig.ray_inflate > 0), got "
                              f"ray_inflate = {core.env_cfg.ray_inflate}")
@@ -90,7 +91,7 @@ class SafetyShield:
             return action
         vmax = core.env_cfg.max_command_speed
         out = action.copy()
-        self._held[np.setdiff1d(np.arange(len(action)), rows)] = np.nan
+        self._held[np.setdiff1d(np.arange(len(action)), rows)] = np.nan  # type: ignore[index]
         out[rows] = self._shield(core, rows, action[rows] * vmax, movers[rows], seen[rows]) / vmax
         return out
 

@@ -19,8 +19,9 @@ FLOORS: dict[str, int] = {
     "world": 3, "task": 3,
     # 4: pilots and analysis that use the simulation and the world, not the env
     "analysis": 4, "mintime": 4, "baseline": 4, "expert": 4,
-    # 5: the environments (engine, world sources, gymnasium and TorchRL wrappers); 6-7: flying and drawing
-    "envs": 5, "flights": 6, "render": 7,
+    # 5: the environments (engine, world sources, gymnasium and TorchRL wrappers); 6-7: flying (and the safety shield
+    # over a pilot) and drawing
+    "envs": 5, "flights": 6, "shield": 6, "render": 7,
     # 8: reinforcement learning (PPO loop, collection, checkpoints, DAgger); 9: the command lines
     "rl": 8, "train": 9, "eval": 9, "export": 9,
 }
