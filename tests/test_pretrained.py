@@ -55,3 +55,17 @@ def test_the_shipped_generalists_fly_worlds_they_never_trained_on(pilot: list[st
     worlds = doc["pilots"]["policy"]["worlds"]
     arrived = [w["name"] for w in worlds if w["success_rate"] == 1.0]
     assert len(arrived) >= at_least, f"{' '.join(pilot)} arrived in {arrived} only, of {len(worlds)} {suite}"
+
+
+def test_the_safety_shield_flies_the_shipped_generalist_past_movers(tmp_path: Path) -> None:
+    """Every other held-out world among 4 movers at 2 m/s, one episode each: measured 10 of 18 arrivals unshielded,
+    16 of 18 shielded (train/README.md, "The safety shield": 69.2 % against 95.7 % over the whole protocol)."""
+    suite = tmp_path / "suite"
+    suite.mkdir()
+    for world in sorted((ROOT / "eval" / "suites" / "heldout").glob("*.json"))[::2]:
+        (suite / world.name).symlink_to(world)
+    argv = ["--checkpoint", "generalist", "--suite", str(suite), "--episodes", "1", "--moving", "4",
+            "--moving-speed", "2"]
+    plain, shielded = eval_main(argv), eval_main([*argv, "--shield"])
+    arrived = [sum(w["success_rate"] == 1.0 for w in d["worlds"]) for d in (plain, shielded)]
+    assert arrived[1] >= 15 and arrived[1] >= arrived[0] + 4, f"arrived unshielded / shielded: {arrived} of 18"
