@@ -157,6 +157,22 @@ def offscreen_gl() -> None:
         pytest.skip(f"no offscreen GL on this machine: {err}")
 
 
+class Straight:
+    """A blind pilot (:class:`drone_nav.flights.Pilot`): ``speed`` m/s straight at the goal, whatever is in the way
+    (the fastest any pilot can fly an empty arena)."""
+
+    def __init__(self, speed: float) -> None:
+        self.speed = speed
+
+    def reset(self, core: object, ids: np.ndarray) -> None:
+        pass
+
+    def __call__(self, core: object, obs: np.ndarray) -> np.ndarray:
+        d = core.goal[:, :2] - core.sim.pos[:, :2]  # type: ignore[attr-defined]
+        v = self.speed * d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+        return v / core.env_cfg.max_command_speed  # type: ignore[attr-defined]
+
+
 def one_line_refusal(capsys: pytest.CaptureFixture[str], call: Callable[[], object], prog: str) -> str:
     """Run a CLI entry point that must refuse: exit status 2 and one stderr line ``"<prog>: error: ..."``;
     returns that line."""

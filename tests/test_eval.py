@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from conftest import one_line_refusal, tiny_preset
+from conftest import Straight, one_line_refusal, tiny_preset
 
 from drone_nav.analysis import accel_time_bound
 from drone_nav.baseline import BaselinePilot, carrot
@@ -101,20 +101,6 @@ def test_eval_cli_policy_and_baseline_side_by_side(checkpoint: Path, tmp_path: P
     assert png.stat().st_size > 10_000
 
 
-class _Straight:
-    """Full speed straight at the goal: the fastest any pilot can fly an empty arena."""
-
-    def __init__(self, speed: float) -> None:
-        self.speed = speed
-
-    def reset(self, core: NavCore, ids: np.ndarray) -> None:
-        pass
-
-    def __call__(self, core: NavCore, obs: np.ndarray) -> np.ndarray:
-        d = core.goal[:, :2] - core.sim.pos[:, :2]
-        return d / np.linalg.norm(d, axis=1, keepdims=True) * self.speed / core.env_cfg.max_command_speed
-
-
 def test_accel_bound_is_a_true_lower_bound_and_close_to_the_fastest_flight() -> None:
     assert accel_time_bound(0.0, 8.0, 6.5) == 0.0
     assert accel_time_bound(2.0, 8.0, 4.0) == pytest.approx(1.0)  # still accelerating: sqrt(2 L / a)
@@ -124,7 +110,7 @@ def test_accel_bound_is_a_true_lower_bound_and_close_to_the_fastest_flight() -> 
     empty = default_world().with_cylinders(np.zeros((0, 4)))
     core = NavCore(empty, 2, env_cfg=EnvConfig())
     speed = core.env_cfg.speed_limit
-    f = fly(core, _Straight(speed))
+    f = fly(core, Straight(speed))
     assert np.all(f.outcome == 1)
     t = f.steps * f.dt
     length = float(np.linalg.norm(empty.goal[:2] - empty.start[:2]))
@@ -143,7 +129,7 @@ def test_the_real_drone_does_not_beat_the_jerk_limited_min_time_reference() -> N
     ref = min_time_trajectory(empty, ctrl.max_acc_xy, speed, core.drone_cfg.airframe.footprint_radius,
                               j_max=airframe_jerk(ctrl.max_acc_xy, ctrl.max_rate_rp))
     assert ref is not None and ref.converged
-    f = fly(core, _Straight(speed))
+    f = fly(core, Straight(speed))
     t = f.steps * f.dt
     assert np.all(f.outcome == 1)
     assert np.all(t >= ref.time_s) and np.all(t <= 1.12 * ref.time_s)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import Straight
 
 from drone_nav import task
 from drone_nav.config import ConfigError
@@ -21,21 +22,6 @@ from drone_nav.shield import SafetyShield
 from drone_nav.world import World
 
 CFG = EnvConfig(obs_mode="ranger", n_rays=36, ray_range=6.0, ray_inflate=0.36, start_noise=0.0)
-
-
-class Seek:
-    """Straight at the goal at ``speed`` m/s, blind to everything."""
-
-    def __init__(self, speed: float) -> None:
-        self.speed = speed
-
-    def reset(self, core: NavCore, ids: np.ndarray) -> None:
-        pass
-
-    def __call__(self, core: NavCore, obs: np.ndarray) -> np.ndarray:
-        d = core.goal[:, :2] - core.sim.pos[:, :2]
-        v = self.speed * d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-9)
-        return v / core.env_cfg.max_command_speed
 
 
 class Steady:
@@ -62,8 +48,9 @@ HEAD_ON = (9.0, 0.0, 0.3, 3.0, -2.0, 0.0)
 """A mover coming down the line at 2 m/s."""
 
 
-def _flight(world: World, shield: bool, cfg: ShieldConfig | None = None) -> tuple[int, np.ndarray, SafetyShield | Seek]:
-    pilot: SafetyShield | Seek = SafetyShield(Seek(4.0), cfg) if shield else Seek(4.0)
+def _flight(world: World, shield: bool, cfg: ShieldConfig | None = None
+            ) -> tuple[int, np.ndarray, SafetyShield | Straight]:
+    pilot: SafetyShield | Straight = SafetyShield(Straight(4.0), cfg) if shield else Straight(4.0)
     f = fly(NavCore(world, 1, env_cfg=CFG, seed=0), pilot)
     return int(f.outcome[0]), f.pos[0, :f.steps[0] + 1], pilot
 
@@ -114,12 +101,12 @@ def test_without_movers_in_range_or_posts_ahead_every_command_passes_unchanged()
     far = (14.0, 14.0, 0.3, 3.0, 0.0, 0.0)  # standing in a corner, beyond 6 m all flight long
     aside = (5.0, 3.0, 0.3, 3.0)  # a post well off the line
     for world in (_world([]), _world([far]), _world([far], [aside])):
-        plain = fly(NavCore(world, 2, env_cfg=CFG, seed=3), Seek(4.0))
-        shield = SafetyShield(Seek(4.0))
+        plain = fly(NavCore(world, 2, env_cfg=CFG, seed=3), Straight(4.0))
+        shield = SafetyShield(Straight(4.0))
         guarded = fly(NavCore(world, 2, env_cfg=CFG, seed=3), shield)
         np.testing.assert_array_equal(guarded.pos, plain.pos)
         assert shield.shielded == 0 and shield.commands > 0
-    movers_only = SafetyShield(Seek(4.0), ShieldConfig(guard_posts=False))
+    movers_only = SafetyShield(Straight(4.0), ShieldConfig(guard_posts=False))
     fly(NavCore(_world([far]), 2, env_cfg=CFG, seed=3), movers_only)
     assert movers_only.commands == 0  # the far mover was never in range
 
@@ -138,6 +125,14 @@ def test_a_shorter_sensing_range_sees_the_mover_too_late() -> None:
     assert outcome == task.COLLISION
 
 
+def test_the_static_scan_sees_the_posts_and_not_the_movers() -> None:
+    core = NavCore(_world([(3.0, 0.0, 0.3, 3.0, 0.0, 0.0)], [(5.0, 0.0, 0.3, 3.0)]), 1, env_cfg=CFG, seed=0)
+    core.reset()
+    scan = core.static_scan()[0]  # ray 0 along +x, ray 18 along -x
+    assert scan[0] == pytest.approx(5.0 - 0.3 - CFG.ray_inflate) and np.isinf(scan[18])  # the post behind the mover
+    assert core.ranges()[0, 0] * CFG.ray_range == pytest.approx(3.0 - 0.3 - CFG.ray_inflate)  # the rays see the mover
+
+
 def test_bad_configs_and_mujoco_rays_are_refused() -> None:
     for field, value, why in (("horizon", 0.0, "> 0"), ("step", 2.0, "longer than a horizon"),
                               ("directions", 0, "integer >= 1"), ("speeds", (1.0, -2.0), "> 0"),
@@ -148,7 +143,7 @@ def test_bad_configs_and_mujoco_rays_are_refused() -> None:
         ShieldConfig(speeds=(), speed_fractions=())
     core = NavCore(_world([HEAD_ON]), 1, env_cfg=dataclasses.replace(CFG, ray_inflate=0.0), seed=0)
     with pytest.raises(ValueError, match="ray_inflate > 0"):
-        fly(core, SafetyShield(Seek(4.0)))
+        fly(core, SafetyShield(Straight(4.0)))
 
 
 def test_eval_flies_the_policy_shielded_and_reports_it(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

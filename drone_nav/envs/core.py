@@ -397,27 +397,26 @@ class NavCore:
         dist, _ = self.sim.batch.ray(pnt, self._rays, geomgroup=self._ray_groups, flg_static=True)
         return task.normalise_ranges(dist, self.env_cfg.ray_range)
 
-    def _inflated_ranges(self, ahead: float = 0.0) -> np.ndarray:
-        """Distances (N, n_rays) m to the cylinders (static and moving) grown by ``ray_inflate``, every moving one
-        shifted by its velocity times ``ahead`` s; -1: none."""
+    def _inflated_ranges(self, ahead: float = 0.0, movers: bool = True) -> np.ndarray:
+        """Distances (N, n_rays) m to the cylinders (static and, with ``movers``, moving) grown by ``ray_inflate``,
+        every moving one shifted by its velocity times ``ahead`` s; -1: none."""
         from drone_nav.envs.rays import circle_ray_distances
 
         circles = self._circles(self.env_cfg.ray_inflate)  # a copy: static slots, then the movers'
-        if ahead and self._movers.shape[1]:
+        if not movers:
+            circles = circles[:, :self._cyl.shape[1]]
+        elif ahead and self._movers.shape[1]:
             circles[:, self._cyl.shape[1]:, :2] += ahead * self._movers[..., 2:4]
-        return circle_ray_distances(self.sim.pos, self._rays_xy, circles, self.env_cfg.ray_range)
+        return circle_ray_distances(self.sim.pos, self._rays_xy, np.ascontiguousarray(circles), self.env_cfg.ray_range)
 
     def static_scan(self) -> np.ndarray:
         """Distances (N, n_rays) m along the range rays (:func:`drone_nav.task.ray_directions`) to the static
         cylinders grown by ``ray_inflate``, the movers left out; inf where none lies within ``ray_range``. Needs the
         analytic rays (``ray_inflate`` > 0)."""
-        from drone_nav.envs.rays import circle_ray_distances
-
         if self.env_cfg.ray_inflate <= 0:
             raise ValueError("static_scan needs the analytic rays (EnvConfig.ray_inflate > 0), got ray_inflate = "
                              f"{self.env_cfg.ray_inflate}")
-        static = self._circles(self.env_cfg.ray_inflate)[:, :self._cyl.shape[1]]
-        dist = circle_ray_distances(self.sim.pos, self._rays_xy, static, self.env_cfg.ray_range)
+        dist = self._inflated_ranges(movers=False)
         return np.where(dist < 0, np.inf, dist)
 
     def predicted_ranges(self) -> np.ndarray:
