@@ -6,8 +6,9 @@ then it clips a post in a layout unlike its training worlds (train/README.md). :
 (:class:`drone_nav.flights.Pilot`) and checks each command against what the drone itself can sense: the static posts
 along its range rays (:meth:`drone_nav.envs.core.NavCore.static_scan`: the C-space scan, the movers left out) and the
 position, velocity and radius of each mover within ``ShieldConfig.sensing_range``, what an on-board tracker reports.
-The drone's flight under the command is predicted (its velocity approaching the command as a first-order lag, the
-movers at their present velocities): ``horizon`` s against the movers, ``post_horizon`` s against the posts. Where it
+The drone's flight under the command is predicted (the velocity loop's demand, capped at ``max_acc_xy``, followed by
+the acceleration with a lag; the movers at their present velocities): ``horizon`` s against the movers,
+``post_horizon`` s against the posts. Where it
 keeps ``mover_margin`` clear of every mover and short of every post the command passes unchanged; where not, the
 shield flies the candidate command nearest to it (in m/s) whose prediction keeps clear of both, as velocity-obstacle
 avoidance does (Fiorini & Shiller 1998; ORCA's "closest safe velocity to the preferred one"). Where no candidate is

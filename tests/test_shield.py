@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import Straight
+from conftest import Straight, eval_script
 
 from drone_nav import task
 from drone_nav.config import ConfigError
@@ -161,3 +161,14 @@ def test_eval_flies_the_policy_shielded_and_reports_it(tmp_path: Path, capsys: p
         with pytest.raises(SystemExit):
             cli(argv)
         assert flag in capsys.readouterr().err
+
+
+def test_the_cost_benchmark_times_both_and_counts_what_the_shield_did(tmp_path: Path) -> None:
+    bench = eval_script("bench_shield")
+    res = bench.main(["--worlds", "1", "--envs", "2", "--repeats", "1", "--movers", "3", "--max-steps", "60",
+                      "--json", str(tmp_path / "b.json")])
+    assert res["static"]["commands_checked"] > 0 and res["3 movers"]["commands_checked"] > 0
+    for row in (res["static"], res["3 movers"]):
+        assert row["ratio"] == pytest.approx(row["shielded_s"] / row["unshielded_s"])  # one repeat: its own ratio
+    with pytest.raises(SystemExit):
+        bench.main(["--envs", "0"])
