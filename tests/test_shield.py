@@ -75,16 +75,16 @@ def test_the_dodge_keeps_clear_of_a_post_beside_the_line(monkeypatch: pytest.Mon
     assert task.COLLISION in [_flight(w, shield=True)[0] for w in worlds]
 
 
-@pytest.mark.parametrize(("before", "after", "settle"), [((0.0, 0.0), (8.0, 0.0), 100),    # from hover
-                                                         ((6.0, 0.0), (-6.0, 0.0), 100),  # reversal
-                                                         ((6.0, 0.0), (0.0, 6.0), 100)])  # a right-angle turn
-def test_the_prediction_follows_the_flown_velocity_step(before: tuple[float, float], after: tuple[float, float],
-                                                        settle: int) -> None:
+@pytest.mark.parametrize(("before", "after"), [((0.0, 0.0), (8.0, 0.0)),    # from hover
+                                               ((6.0, 0.0), (-6.0, 0.0)),  # reversal
+                                               ((6.0, 0.0), (0.0, 6.0))])  # a right-angle turn
+def test_the_prediction_follows_the_flown_velocity_step(before: tuple[float, float],
+                                                        after: tuple[float, float]) -> None:
     core = NavCore(_world([]), 1, env_cfg=CFG, seed=0)
     shield = SafetyShield(Steady(before))
     obs = core.reset()
     shield.reset(core, np.arange(1))
-    for _ in range(settle):  # fly the first command, the shield watching
+    for _ in range(100):  # settle at the first command (2 s), the shield watching
         obs, *_ = core.step(shield(core, obs))
     predicted = shield.predict(core, np.array([after]))[0]  # (T, 2) m
     steps = np.round(shield.times * core.drone_cfg.controller.velocity_hz).astype(int)
