@@ -45,8 +45,8 @@ class SafetyShield:
         ang = np.arange(c.directions) * (2.0 * np.pi / c.directions)
         self._headings = np.stack([np.cos(ang), np.sin(ang)], axis=-1)  # (D, 2)
         self._t = np.arange(1, int(np.floor(max(c.horizon, c.post_horizon) / c.step + 1e-9)) + 1) * c.step  # (T,) s
-        self._for_movers = self._t <= c.horizon + 1e-9
-        self._for_posts = self._t <= c.post_horizon + 1e-9
+        self._n_movers = int(np.sum(self._t <= c.horizon + 1e-9))  # the first predicted points checked for movers
+        self._n_posts = int(np.sum(self._t <= c.post_horizon + 1e-9))  # and for posts
         self.commands = 0
         self.shielded = 0
         self.for_posts = 0
@@ -102,7 +102,7 @@ class SafetyShield:
         acceleration now estimated from the velocities it saw at the last two steps)."""
         self._state(core.nsim)
         disp = self._displacements(core.sim.vel[:, :2], self._acc, np.asarray(command, dtype=float)[:, None],  # type: ignore[arg-type]
-                                   core.drone_cfg.controller)
+                                   core.drone_cfg.controller, len(self._t))
         return core.sim.pos[:, None, :2] + disp[:, 0]
 
     @property
@@ -133,22 +133,25 @@ class SafetyShield:
                  ) -> tuple[np.ndarray, np.ndarray]:
         """For drones ``rows`` flying candidate commands ``cand`` (M, C, 2) m/s: the predicted displacements
         (M, C, T, 2) m, and each candidate's least gap (M, C) m within ``horizon`` to the ``seen`` (M, S) movers
-        ``movers`` (M, S, 5) beyond the footprint, their radius and ``mover_margin`` (inf: none seen)."""
+        ``movers`` (M, S, 5) beyond the footprint, their radius and ``mover_margin`` (inf: none seen). With no
+        mover seen, T covers ``post_horizon`` only."""
+        points = len(self._t) if seen.any() else self._n_posts
         disp = self._displacements(core.sim.vel[rows, :2], self._acc[rows], cand,  # type: ignore[index]
-                                   core.drone_cfg.controller)
+                                   core.drone_cfg.controller, points)
         if not seen.any():
             return disp, np.full(cand.shape[:2], np.inf)
-        tm = self._t[self._for_movers]
+        tm = self._t[:self._n_movers]
         ahead = movers[:, None, :, :2] + tm[None, :, None, None] * movers[:, None, :, 2:4]  # (M, T', S, 2)
-        rel = core.sim.pos[rows, None, None, None, :2] + disp[:, :, self._for_movers, None, :] - ahead[:, None]
+        rel = core.sim.pos[rows, None, None, None, :2] + disp[:, :, :self._n_movers, None, :] - ahead[:, None]
         reach = movers[..., 4] + core.drone_cfg.airframe.footprint_radius + self.cfg.mover_margin  # (M, S)
         gap = np.sqrt(np.einsum("mctsd,mctsd->mcts", rel, rel)) - reach[:, None, None, :]
         return disp, np.where(seen[:, None, None, :], gap, np.inf).min(axis=(2, 3))
 
-    def _displacements(self, vel: np.ndarray, acc: np.ndarray, cand: np.ndarray, controller: ControllerConfig
-                       ) -> np.ndarray:
-        """(M, C, T, 2) m: where the drone, flying at ``vel`` (M, 2) m/s and accelerating at ``acc`` (M, 2) m/s^2
-        now, has moved at each predicted time under each candidate command ``cand`` (M, C, 2) m/s. The velocity
+    def _displacements(self, vel: np.ndarray, acc: np.ndarray, cand: np.ndarray, controller: ControllerConfig,
+                       points: int) -> np.ndarray:
+        """(M, C, points, 2) m: where the drone, flying at ``vel`` (M, 2) m/s and accelerating at ``acc`` (M, 2)
+        m/s^2 now, has moved at the first ``points`` predicted times under each candidate command ``cand`` (M, C, 2)
+        m/s. The velocity
         loop of ``controller`` demands (c - v) / ``response``, capped at its ``max_acc_xy``; the acceleration
         follows the demand with the lag ``tilt_response`` (attitude loop and rotors); integrated in :data:`SUBSTEP`
         s steps."""
@@ -158,11 +161,11 @@ class SafetyShield:
         v = np.broadcast_to(vel[:, None, :], cand.shape).copy()
         a = np.broadcast_to(acc[:, None, :], cand.shape).copy()
         p = np.zeros_like(v)
-        out = np.empty((*cand.shape[:2], len(self._t), 2))
+        out = np.empty((*cand.shape[:2], points, 2))
         every = max(1, round(c.step / SUBSTEP))
         dt = c.step / every
         follow = min(1.0, dt / c.tilt_response) if c.tilt_response > 0 else 1.0
-        for k in range(len(self._t) * every):
+        for k in range(points * every):
             demand = (cand - v) / response
             norm = np.linalg.norm(demand, axis=-1, keepdims=True)
             demand *= np.minimum(1.0, max_acc / np.maximum(norm, 1e-12))
@@ -214,7 +217,7 @@ class SafetyShield:
         """(M, C) m: how far short of the posts every predicted displacement ``disp`` (M, C, T, 2) m within
         ``post_horizon`` stays, at worst, along the ray nearest its direction of the static scan ``scan``
         (M, n_rays) m (inf: no post along any of them); clear of the posts where > ``static_margin``."""
-        disp = disp[:, :, self._for_posts]
+        disp = disp[:, :, :self._n_posts]
         dirs = task.ray_directions(n_rays)[:, :2]
         dist = np.linalg.norm(disp, axis=-1)  # (M, C, T)
         nearest = np.einsum("mctd,rd->mctr", disp, dirs).argmax(axis=-1)  # the ray nearest each direction

@@ -86,21 +86,6 @@ class MixtureNet(nn.Module):
         return torch.where(logits.softmax(-1) >= MIN_WEIGHT, err, torch.inf).min(-1).values
 
 
-def fit_mixture(net: MixtureNet, x: torch.Tensor, y: torch.Tensor, steps: int, minibatch: int, lr: float,
-                gen: torch.Generator) -> list[float]:
-    """``steps`` Adam steps of the negative log-likelihood on minibatches drawn with replacement (as DAgger's fit)."""
-    opt = torch.optim.Adam(net.parameters(), lr=lr)
-    losses = []
-    for _ in range(steps):
-        b = torch.randint(len(x), (min(minibatch, len(x)),), generator=gen)
-        loss = net.nll(x[b], y[b])
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-        losses.append(float(loss.detach()))
-    return losses
-
-
 def collect(state: dict[str, Any], steps: int, envs: int, movers: int = 0, moving_speed: float = 2.0,
             seed: int = 0) -> dict[str, np.ndarray]:
     """``steps`` control steps of ``envs`` drones flown by the checkpoint ``state``'s student in its training worlds
@@ -190,7 +175,8 @@ def fit_networks(state: dict[str, Any], data: dict[str, np.ndarray], hidden: lis
             torch.manual_seed(seed)
             mdn = MixtureNet(pilot.env_cfg.obs_dim, tuple(h), k, ACTIVATIONS[pilot.ppo_cfg.activation])
             t0 = time.perf_counter()
-            fit_mixture(mdn, x_tr, y_tr, fit_steps, minibatch, lr, torch.Generator().manual_seed(seed))
+            fit_labels(mdn, torch.optim.Adam(mdn.parameters(), lr=lr), x_tr, y_tr, None, fit_steps, minibatch,
+                       torch.Generator().manual_seed(seed), loss_fn=mdn.nll)
             rows.append({"network": "x".join(map(str, h)) + f" mdn{k}", "hidden": list(h), "mirror": False,
                          "components": k, "fit_s": round(time.perf_counter() - t0, 1),
                          **_errors(mdn, x, y, {"train": ~held, **masks}, vmax)})

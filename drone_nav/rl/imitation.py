@@ -75,11 +75,14 @@ class Mirror:
 
 def fit_labels(net: torch.nn.Module, opt: torch.optim.Optimizer, x: torch.Tensor, y: torch.Tensor,
                w: torch.Tensor | None, steps: int, minibatch: int, gen: torch.Generator,
-               schedule: torch.optim.lr_scheduler.LRScheduler | None = None, mirror: Mirror | None = None
-               ) -> list[float]:
+               schedule: torch.optim.lr_scheduler.LRScheduler | None = None, mirror: Mirror | None = None,
+               loss_fn: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None) -> list[float]:
     """``steps`` Adam steps of the (``w``-weighted) squared error of ``net(x)`` against ``y`` on minibatches
     drawn with replacement; ``schedule`` (if given) steps after each; with ``mirror``, a random half of each
-    minibatch is mirrored. Returns the losses."""
+    minibatch is mirrored. ``loss_fn(xb, yb)`` (unweighted only) replaces the squared error, e.g. a likelihood.
+    Returns the losses."""
+    if loss_fn is not None and w is not None:
+        raise ValueError("fit_labels: a loss_fn is unweighted, got label weights too")
     losses = []
     for _ in range(steps):
         b = torch.randint(len(x), (min(minibatch, len(x)),), generator=gen)
@@ -87,7 +90,9 @@ def fit_labels(net: torch.nn.Module, opt: torch.optim.Optimizer, x: torch.Tensor
         if mirror is not None:
             flip = torch.rand(len(b), generator=gen) < 0.5
             xb[flip], yb[flip] = mirror(xb[flip], yb[flip])
-        if w is not None:
+        if loss_fn is not None:
+            loss = loss_fn(xb, yb)
+        elif w is not None:
             wb = w[b]
             loss = ((net(xb) - yb).square().mean(-1) * wb).sum() / wb.sum()
         else:
